@@ -75,11 +75,24 @@ def main() -> None:
 @click.option(
     "--jobs",
     "-j",
-    default=1,
-    show_default=True,
+    default=None,
     callback=_positive,
     type=int,
-    help="Worker processes.",
+    help="Jobs at once: worker processes with --backend local [default: 1]; jobs in flight"
+    " with --backend ray [default: the cluster's CPUs].",
+)
+@click.option(
+    "--backend",
+    type=click.Choice(["local", "ray"]),
+    default="local",
+    show_default=True,
+    help="Where jobs run: worker processes here, or Ray tasks (the [ray] extra).",
+)
+@click.option(
+    "--ray-address",
+    default=None,
+    metavar="ADDRESS",
+    help="Ray cluster to join (ray://HOST:10001, HOST:6379 or auto) [default: start a local Ray].",
 )
 @click.option(
     "--limit",
@@ -106,7 +119,9 @@ def run(
     suite_path: Path,
     out: Path,
     solvers: list[SolverSpec],
-    jobs: int,
+    jobs: int | None,
+    backend: str,
+    ray_address: str | None,
     limit: int | None,
     seed: int | None,
     resume: bool,
@@ -122,7 +137,10 @@ def run(
       mapfbench run --scenario scenarios/paper/single.toml --out results/single -j 2 --limit 10
       mapfbench run --scenario suite.toml --out r --solver astar --solver global-replanning
       mapfbench run --scenario suite.toml --out r --resume
+      mapfbench run --scenario scenarios/paper/multi.toml --out r --backend ray --ray-address auto
     """
+    if ray_address is not None and backend != "ray":
+        raise click.BadParameter("needs --backend ray", param_hint="--ray-address")
     from tqdm import tqdm
 
     from mapfbench.runner import plan_jobs, run_suite
@@ -154,8 +172,11 @@ def run(
             record_dynamic=record_dynamic,
             progress=progress,
             command=" ".join(sys.argv),
+            backend=backend,
+            ray_address=ray_address,
         )
-    except FileExistsError as exc:
+    except (FileExistsError, MapfbenchError) as exc:
+        bar.close()
         raise click.ClickException(str(exc)) from None
     except KeyboardInterrupt:
         bar.close()

@@ -8,7 +8,8 @@ import multiprocessing as mp
 import os
 import time
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
+from contextlib import closing
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
@@ -26,11 +27,13 @@ from mapfbench.sim import Simulator
 from mapfbench.solvers import NoSolution, Planner, Policy, SolverSpec, make
 
 __all__ = [
+    "BACKENDS",
     "STATUSES",
     "Job",
     "JobResult",
     "RunSummary",
     "execute",
+    "failure_result",
     "plan_jobs",
     "run_job",
     "run_suite",
@@ -38,6 +41,9 @@ __all__ = [
 
 STATUSES = ("ok", "timeout", "error", "invalid_plan", "no_solution", "not_applicable")
 """``ok``: the solver ran to the end (``success`` says whether every agent arrived)."""
+
+BACKENDS = ("local", "ray")
+"""Where :func:`run_suite` runs jobs."""
 
 GRACE_S = 2.0
 """Extra seconds past a job's time limit before its worker is killed (the solver had its
@@ -327,7 +333,8 @@ def plan_jobs(
     return jobs
 
 
-def _timeout_result(job: Job, elapsed: float, why: str) -> JobResult:
+def failure_result(job: Job, elapsed: float, why: str) -> JobResult:
+    """The row of a job that was killed (``why == "timeout"``) or whose worker failed."""
     row = _base_row(job)
     row.update(status="timeout" if why == "timeout" else "error", wall_time_s=elapsed)
     row["message"] = (
@@ -352,7 +359,7 @@ def _worker_main(conn: Connection) -> None:
         try:
             result = run_job(job)
         except BaseException as exc:  # keep the worker alive: the row records the fault
-            result = _timeout_result(job, 0.0, f"worker: {type(exc).__name__}: {exc}")
+            result = failure_result(job, 0.0, f"worker: {type(exc).__name__}: {exc}")
         conn.send(result)
 
 
@@ -371,7 +378,7 @@ def _context() -> Any:
 
 def execute(
     jobs: list[Job], n_workers: int = 1, on_result: Callable[[Job, JobResult], None] | None = None
-) -> Iterator[tuple[Job, JobResult]]:
+) -> Generator[tuple[Job, JobResult], None, None]:
     """Run jobs in ``n_workers`` worker processes, yielding results as they finish.
 
     A job that overruns its time limit by more than :data:`GRACE_S` has its worker killed and
@@ -413,12 +420,12 @@ def execute(
                         code = w.process.exitcode
                         w.process.join(timeout=1)
                         code = w.process.exitcode if code is None else code
-                        result = _timeout_result(
+                        result = failure_result(
                             job, now - w.started, f"worker process died (exit code {code})"
                         )
                         replace = True
                 elif now - w.started > job.time_limit + GRACE_S:
-                    result = _timeout_result(job, now - w.started, "timeout")
+                    result = failure_result(job, now - w.started, "timeout")
                     replace = True
                 if result is None:
                     continue
@@ -462,18 +469,28 @@ def run_suite(
     out: str | Path,
     *,
     solvers: list[SolverSpec] | None = None,
-    jobs: int = 1,
+    jobs: int | None = None,
     limit: int | None = None,
     time_limit: float | None = None,
     resume: bool = False,
     record_dynamic: bool = False,
     progress: Callable[[int, int, int], None] | None = None,
     command: str | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> RunSummary:
     """Run a suite and write ``out/runs.parquet`` and ``out/agents.parquet``.
 
     Parameters
     ----------
+    jobs : int, optional
+        Jobs run at once: worker processes of the local backend (default 1), jobs in flight
+        on Ray (default: the cluster's CPUs).
+    backend : {"local", "ray"}
+        ``local``: worker processes on this machine (:func:`execute`); ``ray``: Ray tasks
+        (:func:`mapfbench.ray_backend.execute_ray`). The results are the same.
+    ray_address : str, optional
+        Ray cluster to join; without it the ray backend starts a local Ray instance.
     resume : bool
         Skip jobs whose (scenario, instance, solver) is already in ``out``; without it an
         ``out`` that holds results is refused with ``FileExistsError``.
@@ -481,6 +498,10 @@ def run_suite(
         Called as ``progress(done, failures, total)`` after each job.
     """
     out = Path(out)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if ray_address is not None and backend != "ray":
+        raise ValueError("ray_address needs backend='ray'")
     if has_results(out) and not resume:
         raise FileExistsError(f"{out} already holds results; pass --resume or choose another --out")
     all_jobs = plan_jobs(
@@ -496,19 +517,29 @@ def run_suite(
         solvers={s.label: s.kwargs() for s in {s for j in all_jobs for s in [j.solver]}},
         command=command,
     )
+    results: Generator[tuple[Job, JobResult], None, None]
+    if backend == "ray":
+        from mapfbench.ray_backend import execute_ray
+
+        results = execute_ray(todo, address=ray_address, max_in_flight=jobs)
+    else:
+        results = execute(todo, jobs or 1)
     writer = ResultWriter(out, meta)
     errors = unsolved = 0
     finished = 0
+    # Closing the generator stops the workers (or shuts down the Ray started here) before the
+    # writer flushes: every finished job is on disk, whatever interrupted the loop.
     try:
-        for _, result in execute(todo, jobs):
-            writer.add(result.run, result.agents, result.dynamic)
-            finished += 1
-            if result.run["status"] not in ("ok", "not_applicable"):
-                errors += 1
-            elif result.run["status"] == "ok" and not result.run.get("success"):
-                unsolved += 1
-            if progress:
-                progress(finished, errors + unsolved, len(todo))
+        with closing(results):
+            for _, result in results:
+                writer.add(result.run, result.agents, result.dynamic)
+                finished += 1
+                if result.run["status"] not in ("ok", "not_applicable"):
+                    errors += 1
+                elif result.run["status"] == "ok" and not result.run.get("success"):
+                    unsolved += 1
+                if progress:
+                    progress(finished, errors + unsolved, len(todo))
     finally:
         writer.close()
     return RunSummary(len(all_jobs), len(all_jobs) - len(todo), finished, errors, unsolved, out)
