@@ -9,7 +9,7 @@ import numpy as np
 from baselines.independent import check_seed, solver_rng
 from mapfbench.errors import NoPathError
 from mapfbench.grid import IDLE, Position
-from mapfbench.observation import Observability, Observation
+from mapfbench.observation import BLOCKED, EMPTY, Observability, Observation
 from mapfbench.problem import Problem
 from mapfbench.search import astar, random_shortest_path
 from mapfbench.solvers import Policy
@@ -23,13 +23,17 @@ _ACTION_OF_DELTA = np.array([IDLE, 0, IDLE, 2, IDLE, 3, IDLE, 1, IDLE], dtype=np
 class _Replanning(Policy):
     """Path following with A* re-planning on conflicts; subclasses say what is seen.
 
-    Every agent follows its own path (a static shortest path at first). Each step, an agent
-    whose next cell holds another entity that it can see re-plans (:meth:`_replan`); if no
-    path exists it waits and keeps its path. Agents treat other agents and dynamic
-    obstacles alike and know only current positions, never future ones.
+    Every agent follows its own path (a static shortest path at first). Each step, the
+    agents that want to move decide one at a time, in an order drawn afresh from the
+    policy's generator, as in a simulator that moves robots one by one. An agent whose next
+    cell holds another entity that it can see re-plans (:meth:`_replan`); if no path exists
+    it waits and keeps its path. What an agent sees is the step's occupancy as updated by
+    the agents that decided before it: their old cells are free and the cells they move to
+    are taken (an agent that waits keeps its cell). Dynamic obstacles, which the policy
+    does not control, are seen at their current cells only; nobody knows future positions.
 
     Paths live in one array ``(n, L)`` of cell ids, each row padded with its last cell, so
-    the per-step bookkeeping is vectorized; only the re-plans loop over agents.
+    the per-step bookkeeping is vectorized; only the decisions loop over agents.
     """
 
     def __init__(self, *, backoff: float = 0.5, seed: int = 0) -> None:
@@ -86,21 +90,33 @@ class _Replanning(Policy):
         nxt = self._paths[rows, np.minimum(self._idx + 1, self._len - 1)]
         move = active & (nxt != cur)
         if self.backoff > 0.0 and rolled.any():
-            # Two agents entering one free cell together are both rolled back; retrying in
-            # lockstep would repeat it forever, so each waits a step with some probability.
+            # An agent and a dynamic obstacle entering one free cell together are both
+            # rolled back (agents decide in turn, so two agents never do); the obstacle
+            # mostly retries, so retrying in lockstep would repeat it: the agent waits a
+            # step with some probability.
             who = np.flatnonzero(rolled & move)
             move[who[self._rng.random(len(who)) < self.backoff]] = False
 
-        blocked = move & self._next_occupied(obs, cur, nxt)
-        for i in np.flatnonzero(blocked).tolist():
-            self._replans += 1
-            path = self._replan(i, int(cur[i]), obs)
-            if path is None or len(path) < 2:
-                self._waits += 1
-                move[i] = False
-            else:
+        # Sequential decisions: with simultaneous ones, two agents facing each other in a
+        # 2-wide aisle both dodge into the other column, face each other again and dodge
+        # back, forever (docs/baselines.md). Deciding in turn against the updated occupancy
+        # lets the second follow into the cell the first has left.
+        order = np.flatnonzero(move)
+        if len(order) > 1:  # a lone mover draws nothing: single-robot runs keep their stream
+            order = self._rng.permutation(order)
+        for i in order.tolist():
+            here, there = int(cur[i]), int(nxt[i])
+            if self._occupied(i, here, there):
+                self._replans += 1
+                path = self._replan(i, here, obs)
+                if path is None or len(path) < 2:
+                    self._waits += 1
+                    move[i] = False
+                    continue  # it keeps its cell, which the occupancy already holds
                 self._set_path(i, path)
-                nxt[i] = path[1]
+                there = path[1]
+                nxt[i] = there
+            self._move(i, here, there)
 
         dr = nxt // w - cur // w
         dc = nxt % w - cur % w
@@ -121,10 +137,14 @@ class _Replanning(Policy):
 
     # -- hooks -----------------------------------------------------------------------------
     def _begin(self, obs: Observation) -> None:
-        """Per-step preparation (read the observation once)."""
+        """Per-step preparation: the step's occupancy as the observation shows it."""
 
-    def _next_occupied(self, obs: Observation, cur: np.ndarray, nxt: np.ndarray) -> np.ndarray:
-        """Bool (n,): the next cell of each agent holds an entity that the agent sees."""
+    def _occupied(self, i: int, cell: int, target: int) -> bool:
+        """Whether agent ``i`` (at ``cell``) sees an entity in ``target`` now."""
+        raise NotImplementedError
+
+    def _move(self, i: int, cell: int, target: int) -> None:
+        """Record in the step's occupancy that agent ``i`` leaves ``cell`` for ``target``."""
         raise NotImplementedError
 
     def _replan(self, i: int, cell: int, obs: Observation) -> list[int] | None:
@@ -179,16 +199,18 @@ class GlobalReplanning(_Replanning):
     the current cell to the goal cell by using the A* method, considering the current
     position of all the dynamic obstacles" (section Single-Robot Path Planning Results).
     Here a conflict is the agent's next path cell holding another entity (agent or dynamic
-    obstacle) now; the new path avoids every cell occupied now. With no such path the agent
-    waits and keeps its path. A move rolled back by the simulator is retried (after a
-    random wait with probability ``backoff``).
+    obstacle) when the agent decides; the new path avoids every cell occupied then, and with
+    no such path the agent waits and keeps its path. Agents decide one at a time in a random
+    order, each against the occupancy left by those before it (an agent that has moved this
+    step is in its new cell), while dynamic obstacles are where they are now. A move rolled
+    back by the simulator is retried (after a random wait with probability ``backoff``).
 
     Parameters
     ----------
     backoff : float, default 0.5
         Probability of waiting one step after a rolled-back move instead of retrying at once;
-        it breaks the livelock of two agents that keep entering one free cell together.
-        0 always retries.
+        it breaks the livelock of an agent and a dynamic obstacle that keep entering one
+        free cell together. 0 always retries.
     seed : int, default 0
         Mixed into the instance's solver stream (tie-breaking among shortest paths).
     """
@@ -198,20 +220,22 @@ class GlobalReplanning(_Replanning):
     def __init__(self, *, backoff: float = 0.5, seed: int = 0) -> None:
         super().__init__(backoff=backoff, seed=seed)
         self._occ: np.ndarray | None = None
-        self._emap: np.ndarray | None = None
 
     def _begin(self, obs: Observation) -> None:
-        self._emap = obs.entity_map()
-        self._occ = None
+        # A bool copy of the entity map (H, W), updated in place as the agents decide.
+        self._occ = obs.entity_map() >= 0
 
-    def _next_occupied(self, obs: Observation, cur: np.ndarray, nxt: np.ndarray) -> np.ndarray:
-        assert self._emap is not None
-        return np.asarray(self._emap.ravel()[nxt] >= 0)
+    def _occupied(self, i: int, cell: int, target: int) -> bool:
+        assert self._occ is not None
+        return bool(self._occ.flat[target])
+
+    def _move(self, i: int, cell: int, target: int) -> None:
+        assert self._occ is not None
+        self._occ.flat[cell] = False
+        self._occ.flat[target] = True
 
     def _replan(self, i: int, cell: int, obs: Observation) -> list[int] | None:
-        assert self._emap is not None
-        if self._occ is None:
-            self._occ = self._emap >= 0  # one map per step, shared by the step's re-plans
+        assert self._occ is not None
         g = self._goals[i]
         return self._astar(i, cell, int(g[0]) * self._w + int(g[1]), self._occ, to_goal=True)
 
@@ -225,6 +249,8 @@ class LocalReplanning(_Replanning):
     its path with the largest index that lies inside the window and is not occupied, finds a
     path to it with A* on the static map (which every robot knows) avoiding the visible
     entities, and splices it onto the rest of its path. With no such cell or path it waits.
+    Agents decide in turn as in :class:`GlobalReplanning`; the window shows the agents that
+    have moved this step in their new cells, as far as those cells lie inside it.
 
     Parameters
     ----------
@@ -251,23 +277,49 @@ class LocalReplanning(_Replanning):
         super().__init__(backoff=backoff, seed=seed)
         self.fov = int(fov)
         self.radius = (self.fov - 1) // 2
-        self._win: np.ndarray | None = None
+        self._seen: np.ndarray | None = None
 
     def _begin(self, obs: Observation) -> None:
-        self._win = obs.windows(radius=self.radius)
+        # The active agents' windows pasted into one map padded by the radius (cells shown
+        # by several windows agree), so that a move updates every view that holds it. Each
+        # agent reads only its own window of it; cells outside all windows are never read.
+        assert self.radius is not None
+        r = self.radius
+        k = 2 * r + 1
+        h, w = self._grid.shape
+        seen = np.full((h + 2 * r, w + 2 * r), BLOCKED, dtype=np.int64)
+        agents = np.flatnonzero(obs.active)
+        if len(agents):
+            wins = obs.windows(agents, radius=r)
+            offs = np.arange(k)
+            rows = obs.positions[agents, 0][:, None] + offs[None, :]  # padded coordinates
+            cols = obs.positions[agents, 1][:, None] + offs[None, :]
+            seen[rows[:, :, None], cols[:, None, :]] = wins
+        self._seen = seen
 
-    def _next_occupied(self, obs: Observation, cur: np.ndarray, nxt: np.ndarray) -> np.ndarray:
-        assert self._win is not None and self.radius is not None
-        w, r = self._w, self.radius
-        n = len(cur)
-        wr = nxt // w - cur // w + r
-        wc = nxt % w - cur % w + r
-        return np.asarray(self._win[np.arange(n), wr, wc] >= 0)
+    def _window(self, cell: int) -> np.ndarray:
+        """The current view (a view of the step's map) of an agent at ``cell``."""
+        assert self._seen is not None and self.radius is not None
+        cr, cc = divmod(cell, self._w)
+        k = 2 * self.radius + 1
+        return self._seen[cr : cr + k, cc : cc + k]
+
+    def _occupied(self, i: int, cell: int, target: int) -> bool:
+        # target is a neighbour of cell, so it lies inside the view whatever the radius
+        assert self._seen is not None and self.radius is not None
+        r, w = self.radius, self._w
+        return bool(self._seen[target // w + r, target % w + r] >= 0)
+
+    def _move(self, i: int, cell: int, target: int) -> None:
+        assert self._seen is not None and self.radius is not None
+        r, w = self.radius, self._w
+        self._seen[cell // w + r, cell % w + r] = EMPTY
+        self._seen[target // w + r, target % w + r] = i
 
     def _replan(self, i: int, cell: int, obs: Observation) -> list[int] | None:
-        assert self._win is not None and self.radius is not None
+        assert self.radius is not None
         w, r = self._w, self.radius
-        win = self._win[i]
+        win = self._window(cell)
         cr, cc = divmod(cell, w)
         rest = self._paths[i, self._idx[i] + 1 : self._len[i]]
         wr = rest // w - cr + r

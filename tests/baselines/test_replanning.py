@@ -368,6 +368,127 @@ def test_head_on_agents_at_a_dead_end_bay_finish_the_run(name, at_goal):
     assert sim.t <= 40
 
 
+# A vertical aisle two cells wide (columns 1 and 2), as in the paper's regular maps.
+AISLE = _grid(["@..@"] * 10)
+
+
+@pytest.mark.parametrize("name", ["global", "local", "local-fov5"])
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_head_on_agents_in_one_column_of_a_two_wide_aisle_both_arrive(name, at_goal):
+    # Deciding simultaneously, the two dodge into the other column in the same step, face
+    # each other again and dodge back, forever; deciding in turn, the second follows into
+    # the cell the first has left.
+    for seed in range(5):
+        problem = _problem(
+            AISLE, [(0, 1), (9, 1)], [(9, 1), (0, 1)], seed=seed, max_steps=40, at_goal=at_goal
+        )
+        sim = _run(POLICIES[name](), problem)
+        assert sim.reached().all(), f"seed {seed}"
+        assert (sim.arrival_step <= 9 + 2).all(), f"seed {seed}"  # one sidestep and back
+        assert sim.collisions.sum() == 0
+
+
+KINDS = {"global": GlobalReplanning, "local": LocalReplanning}
+_DELTA = {UP: (-1, 0), DOWN: (1, 0), LEFT: (0, -1), RIGHT: (0, 1), IDLE: (0, 0)}
+
+
+def _after(positions, actions) -> list[tuple[int, int]]:
+    """The cells the agents at ``positions`` move to with ``actions``."""
+    return [
+        (r + _DELTA[a][0], c + _DELTA[a][1])
+        for (r, c), a in zip(positions, actions.tolist(), strict=True)
+    ]
+
+
+@pytest.mark.parametrize("name", sorted(KINDS))
+def test_agents_never_choose_one_free_cell_together(name):
+    # Agent 0 goes right along row 4, agent 1 down column 1: both want (4, 1) next. The
+    # first to decide takes it; the second sees it taken and goes around.
+    starts = [(4, 0), (3, 1)]
+    problem = _problem(OPEN, starts, [(4, 6), (8, 1)])
+    first = set()
+    for seed in range(20):
+        policy = KINDS[name](seed=seed)
+        policy.reset(problem)
+        actions = policy.act(_obs(problem, starts, local_radius=policy.radius))
+        cells = _after(starts, actions)
+        assert len(set(cells)) == 2, f"seed {seed}: {actions.tolist()}"
+        assert (4, 1) in cells, f"seed {seed}"
+        first.add(cells.index((4, 1)))
+        assert policy.stats() == {"replans": 1, "replan_waits": 0}
+        for k in (0, 1):
+            assert policy.planned_path(k)[0] == cells[k]
+    assert first == {0, 1}  # the order is drawn at random: either may go first
+
+
+@pytest.mark.parametrize("name", sorted(KINDS))
+def test_an_agent_may_follow_into_the_cell_another_leaves_this_step(name):
+    # Two agents one behind the other on row 4, heading right: the rear one is blocked
+    # only if it decides before the front one has moved on.
+    starts = [(4, 0), (4, 1)]
+    problem = _problem(OPEN, starts, [(4, 10), (4, 11)])
+    replans = set()
+    for seed in range(20):
+        policy = KINDS[name](seed=seed)
+        policy.reset(problem)
+        actions = policy.act(_obs(problem, starts, local_radius=policy.radius))
+        assert actions[1] == RIGHT
+        replans.add(policy.stats()["replans"])
+        if policy.stats()["replans"] == 0:
+            assert actions[0] == RIGHT  # followed, no detour
+        else:
+            assert actions[0] in (UP, DOWN)
+    assert replans == {0, 1}
+
+
+def test_local_view_shows_the_agents_that_have_moved_in_their_new_cells():
+    # Agent 1 steps down into (4, 1), in front of agent 0. When agent 1 decides first,
+    # agent 0 sees (4, 1) taken (it is free in the observation) and (3, 1) free (agent 1
+    # stands there in the observation).
+    starts = [(4, 0), (3, 1)]
+    problem = _problem(OPEN, starts, [(4, 6), (8, 1)])
+    after_agent_1 = 0
+    through_vacated = False
+    for seed in range(20):
+        policy = LocalReplanning(fov=5, seed=seed)
+        policy.reset(problem)
+        actions = policy.act(_obs(problem, starts, local_radius=2))
+        if actions[1] != DOWN:
+            continue
+        after_agent_1 += 1
+        assert actions[0] in (UP, DOWN)
+        rest = policy.planned_path(0)
+        assert (4, 1) not in rest
+        assert rest[3:] == [(4, c) for c in range(2, 7)]  # a shortest detour to (4, 2)
+        through_vacated |= (3, 1) in rest
+    assert after_agent_1 > 0 and through_vacated
+
+
+def test_no_collisions_between_agents_deciding_in_turn():
+    # Without dynamic obstacles every rollback would be between two agents; deciding in
+    # turn against the updated occupancy leaves none.
+    problem = _random_instance(7, size=16, density=0.1, agents=40, max_steps=60)
+    for name in ("global", "local"):
+        sim = _run(POLICIES[name](), problem)
+        assert sim.collisions.sum() == 0, name
+
+
+def test_a_lone_mover_draws_no_order():
+    # The single-robot suites must give the same results as before sequential decisions:
+    # an order is drawn only when two or more agents move.
+    problem = _problem(OPEN, [(4, 0)], [(4, 6)])
+    policy = GlobalReplanning()
+    policy.reset(problem)
+    state = policy._rng.bit_generator.state
+    policy.act(_obs(problem, [(4, 0)]))
+    assert policy._rng.bit_generator.state == state
+    two = _problem(OPEN, [(4, 0), (0, 0)], [(4, 6), (0, 6)])
+    policy.reset(two)
+    state = policy._rng.bit_generator.state
+    policy.act(_obs(two, [(4, 0), (0, 0)]))
+    assert policy._rng.bit_generator.state != state
+
+
 @pytest.mark.parametrize("name", ["global", "local"])
 def test_reaches_goals_among_dynamic_obstacles_in_most_cases(name):
     reached = 0
