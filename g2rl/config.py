@@ -58,17 +58,21 @@ class G2RLConfig:
     # -- learner (section "Training and Testing") ------------------------------------------
     learning_rate: float = 3e-5
     """RMSprop learning rate."""
-    gamma: float = 0.99
-    """Discount. Not given by the paper; the usual DQN value."""
+    gamma: float = 0.95
+    """Discount. Not given by the paper. With equation (1) the gap between following the
+    guidance and idling is ``0.01 + (1 - gamma) V``: at 0.99 it is 1-2 % of the Q-values and
+    the greedy policy of our first run idled and drifted as epsilon fell; 0.95 keeps a 5 %
+    gap and a 20-step horizon, beyond the field of view (docs/g2rl.md)."""
     batch_size: int = 32
     """N_b."""
     eps_start: float = 1.0
     eps_end: float = 0.1
     eps_decay_steps: int = 200_000
     """Environment steps over which epsilon falls linearly from eps_start to eps_end."""
-    target_sync_every: int = 2_000
+    target_sync_every: int = 500
     """Gradient updates between copies of the online network into the target network.
-    Not given by the paper."""
+    Not given by the paper (2,000 in our first run: too few syncs in 50k updates for values to
+    propagate along 100-cell guidance)."""
     train_every: int = 4
     """Environment steps (transitions, summed over environments) per gradient update.
     Not given by the paper; 4 is the DQN convention."""
@@ -125,7 +129,7 @@ class G2RLConfig:
     """Environment steps between learning-curve rows."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Free-form settings recorded with a run (ignored by the code)."""
-    eval_every: int = 10_000
+    eval_every: int = 20_000
     """Environment steps between greedy evaluations on held-out episodes (seed
     ``seed + EVAL_SEED_OFFSET`` of g2rl.train), written to the learning curve; the best
     policy so far is kept as policy_best.pt. 0: none."""

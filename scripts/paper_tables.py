@@ -30,7 +30,12 @@ def _ours(dirs: list[str]) -> pd.DataFrame:
 
 
 def _get(s: pd.DataFrame, scenario: str, solver: str, metric: str) -> tuple[float, float, int]:
-    row = s[(s.scenario == scenario) & (s.solver == solver) & (s.metric == metric)]
+    # a label with parameters ("ecbs:w=1.03") stands for its solver when that is all there is
+    name = s.solver.str.split(":").str[0]
+    hit = s.solver == solver
+    if not hit[s.scenario == scenario].any():
+        hit = name == solver
+    row = s[(s.scenario == scenario) & hit & (s.metric == metric)]
     if row.empty:
         return math.nan, math.nan, 0
     r = row.iloc[0]
