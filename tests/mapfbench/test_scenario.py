@@ -196,7 +196,8 @@ def test_single_suite_is_the_paper_table(builtin_solvers):
         assert sc.dynamic is not None and sc.dynamic.density == dynamic[family]
         assert (sc.agents.count, sc.agents.manhattan, sc.instances) == (1, int(m), 100)
         assert (sc.max_steps, sc.max_steps_factor, sc.at_goal) == (None, 2.0, "disappear")
-        assert [s.name for s in sc.solvers] == ["local-replanning", "global-replanning"]
+        solvers = ["local-replanning", "global-replanning", "g2rl-naive", "g2rl"]
+        assert [s.name for s in sc.solvers] == solvers
 
 
 def test_unseen_suite_is_the_paper_table(builtin_solvers):
