@@ -108,6 +108,13 @@ def main() -> None:
     help="Seed of every random choice of the run.",
 )
 @click.option(
+    "--init-from",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    show_default="random weights, or the config file's",
+    help="Policy file (policy.pt, a shipped checkpoint) whose weights start the networks.",
+)
+@click.option(
     "--out",
     type=click.Path(file_okay=False, path_type=Path),
     metavar="DIR",
@@ -130,6 +137,7 @@ def train(
     envs: int | None,
     threads: int | None,
     seed: int | None,
+    init_from: Path | None,
     out: Path,
     resume: bool,
     quiet: bool,
@@ -144,6 +152,7 @@ def train(
         "envs": envs,
         "threads": threads,
         "seed": seed,
+        "init_from": None if init_from is None else str(init_from),
     }
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if config_path is not None:

@@ -73,6 +73,12 @@ class G2RLConfig:
     """Gradient updates between copies of the online network into the target network.
     Not given by the paper (2,000 in our first run: too few syncs in 50k updates for values to
     propagate along 100-cell guidance)."""
+    n_step: int = 5
+    """Steps per return of the targets (n-step returns, Hessel et al. 2018; the paper's
+    equation (2) is n = 1). Where arriving pays only r1 + r3 one-step bootstrapping kept
+    the Q-values near the goal at 0.5-0.6 against true values below 0.09, and the greedy
+    robot idled beside its goal (docs/g2rl.md, "n-step returns"); n steps ground the values
+    within n cells of the goal in rewards actually received."""
     train_every: int = 4
     """Environment steps (transitions, summed over environments) per gradient update.
     Not given by the paper; 4 is the DQN convention."""
@@ -86,6 +92,11 @@ class G2RLConfig:
     view without guidance, a state the robot never acts in, could make leaving the guidance
     look valuable; in our small learning test this option changed nothing (docs/g2rl.md,
     "Learner and training")."""
+
+    init_from: str = ""
+    """A policy file (``policy.pt``, a shipped checkpoint) whose weights start the online and
+    target networks; "" starts from random weights. With it the warm-up follows the epsilon
+    schedule instead of acting at random (the network already acts)."""
 
     # -- prioritized replay (Schaul et al. 2016) -------------------------------------------
     replay_capacity: int = 100_000
@@ -148,6 +159,8 @@ class G2RLConfig:
             raise ValueError("static_density and dynamic_density need one value per map family")
         if self.batch_size > self.replay_capacity:
             raise ValueError("batch_size cannot exceed replay_capacity")
+        if self.n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {self.n_step}")
         if self.warmup_steps < self.batch_size:
             raise ValueError("warmup_steps must be at least batch_size")
 

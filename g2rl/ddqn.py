@@ -25,8 +25,12 @@ def double_dqn_targets(
     next_state: torch.Tensor,
     terminal: torch.Tensor,
     gamma: float,
+    horizon: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Targets of equation (2): ``Y = R`` where ``terminal``, else ``R + gamma Q(S', a*; theta-)``.
+
+    With n-step transitions (``horizon`` h, R the discounted sum of h rewards, S' the state h
+    steps later) the bootstrap is discounted by ``gamma ** h``.
 
     ``a* = argmax_a Q(S', a; theta)`` is chosen by the online network and evaluated by the target
     network (section "Local RL Planner"). No gradient flows through the targets.
@@ -41,6 +45,8 @@ def double_dqn_targets(
         The next cell is the goal.
     gamma : float
         Discount.
+    horizon : torch.Tensor of int, shape (B,), optional
+        Steps h of each transition (1 where omitted).
 
     Returns
     -------
@@ -51,7 +57,12 @@ def double_dqn_targets(
     best = online(next_state).argmax(dim=1, keepdim=True)
     q_next = target(next_state).gather(1, best).squeeze(1)
     reward = reward.to(torch.float32)
-    return torch.where(terminal.to(torch.bool), reward, reward + gamma * q_next)
+    discount = (
+        torch.full_like(reward, gamma)
+        if horizon is None
+        else torch.pow(torch.tensor(gamma, dtype=torch.float64), horizon.to(torch.float64)).float()
+    )
+    return torch.where(terminal.to(torch.bool), reward, reward + discount * q_next)
 
 
 def ddqn_loss(q_sa: torch.Tensor, targets: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -95,7 +106,8 @@ def ddqn_update(
     reward = torch.from_numpy(batch.reward)
     terminal = torch.from_numpy(batch.terminal)
     weight = torch.from_numpy(batch.weight)
-    targets = double_dqn_targets(online, target, reward, next_state, terminal, gamma)
+    horizon = torch.from_numpy(batch.horizon)
+    targets = double_dqn_targets(online, target, reward, next_state, terminal, gamma, horizon)
     q_sa = online(state).gather(1, action[:, None]).squeeze(1)
     loss = ddqn_loss(q_sa, targets, weight)
     optimizer.zero_grad(set_to_none=True)

@@ -1,4 +1,4 @@
-"""Prioritized experience replay (Schaul et al. 2016) on a SumTree, with compact uint8 states."""
+"""Prioritized experience replay (Schaul et al. 2016) on a SumTree, with uint8 states."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from g2rl.config import G2RLConfig
-from g2rl.observation import FRAME_CHANNELS, next_state
+from g2rl.observation import FRAME_CHANNELS
 
 __all__ = ["PrioritizedReplay", "ReplayBatch", "SumTree"]
 
@@ -98,9 +98,11 @@ class ReplayBatch(NamedTuple):
     reward: np.ndarray
     """(B,) float32."""
     next_state: np.ndarray
-    """(B, input_frames, fov, fov, 4) uint8, rebuilt from the state and the stored frame."""
+    """(B, input_frames, fov, fov, 4) uint8: S_{t+h}."""
     terminal: np.ndarray
-    """(B,) bool: the next cell was the goal (Y = R)."""
+    """(B,) bool: the goal was reached (Y = R)."""
+    horizon: np.ndarray
+    """(B,) int64: steps h between S and the next state (the target discounts by gamma**h)."""
     weight: np.ndarray
     """(B,) float32 importance-sampling weights, max 1."""
 
@@ -108,11 +110,11 @@ class ReplayBatch(NamedTuple):
 class PrioritizedReplay:
     """A ring buffer of transitions with proportional prioritized sampling.
 
-    Each transition is ``(S, a, R, frame, terminal)`` where ``frame`` is the newest frame of
-    S'; S' is rebuilt as ``next_state(S, frame, n_t)`` when sampled, so a transition costs
-    ``(input_frames + 1) * fov * fov * 4`` bytes (4.5 kB for the paper's sizes: 10^5
-    transitions need 450 MB, 10^6 4.5 GB). Arrays are preallocated with ``np.zeros``, whose
-    pages the OS maps only when written.
+    Each transition is ``(S, a, R, S', terminal, h)``: with n-step returns (``g2rl.nstep``)
+    R sums h discounted rewards and S' is the state h steps later. A transition costs
+    ``2 * input_frames * fov * fov * 4`` bytes (7.2 kB for the paper's sizes: 10^5
+    transitions need 720 MB). Arrays are preallocated with ``np.zeros``, whose pages the OS
+    maps only when written.
 
     Priorities follow Schaul et al. (2016), proportional variant: ``p_i = (|delta_i| + eps) **
     alpha``, ``P(i) = p_i / sum_k p_k``; new transitions get the largest priority seen so far.
@@ -128,7 +130,7 @@ class PrioritizedReplay:
     state_shape : tuple of int
         ``(input_frames, fov, fov, 4)``.
     n_t : int
-        History length N_t (how many of the last frame slots shift when S' is built).
+        History length N_t (recorded; states arrive whole).
     alpha, eps : float
         Priority exponent and the constant added to ``|delta|``.
     """
@@ -156,10 +158,11 @@ class PrioritizedReplay:
         self.alpha = float(alpha)
         self.eps = float(eps)
         self.states = np.zeros((self.capacity, *self.state_shape), dtype=np.uint8)
-        self.frames = np.zeros((self.capacity, *self.state_shape[1:]), dtype=np.uint8)
+        self.next_states = np.zeros((self.capacity, *self.state_shape), dtype=np.uint8)
         self.actions = np.zeros(self.capacity, dtype=np.int64)
         self.rewards = np.zeros(self.capacity, dtype=np.float32)
         self.terminals = np.zeros(self.capacity, dtype=bool)
+        self.horizons = np.ones(self.capacity, dtype=np.int64)
         self.tree = SumTree(self.capacity)
         self.max_priority = 1.0
         self.pos = 0
@@ -184,25 +187,31 @@ class PrioritizedReplay:
         state: np.ndarray,
         action: ArrayLike,
         reward: ArrayLike,
-        frame: np.ndarray,
+        next_state: np.ndarray,
         terminal: ArrayLike,
+        horizon: ArrayLike = 1,
     ) -> np.ndarray:
         """Store a batch of K transitions at the largest priority so far; returns their slots."""
         state = np.asarray(state)
+        next_state = np.asarray(next_state)
         k = state.shape[0]
-        if state.shape[1:] != self.state_shape or frame.shape != (k, *self.state_shape[1:]):
+        if state.shape[1:] != self.state_shape or next_state.shape != state.shape:
             raise ValueError(
-                f"expected states (K, {self.state_shape}) and frames (K, {self.state_shape[1:]}),"
-                f" got {state.shape} and {frame.shape}"
+                f"expected states and next states of shape (K, {self.state_shape}),"
+                f" got {state.shape} and {next_state.shape}"
             )
+        h = np.broadcast_to(np.asarray(horizon, dtype=np.int64), (k,))
+        if k and h.min() < 1:
+            raise ValueError("horizons must be >= 1")
         if k > self.capacity:
             raise ValueError(f"{k} transitions do not fit in a replay of {self.capacity}")
         idx = (self.pos + np.arange(k)) % self.capacity
         self.states[idx] = state
-        self.frames[idx] = frame
+        self.next_states[idx] = next_state
         self.actions[idx] = np.asarray(action, dtype=np.int64).reshape(k)
         self.rewards[idx] = np.asarray(reward, dtype=np.float32).reshape(k)
         self.terminals[idx] = np.asarray(terminal, dtype=bool).reshape(k)
+        self.horizons[idx] = h
         self.tree.update(idx, self.max_priority)
         self.pos = int((self.pos + k) % self.capacity)
         self.count = min(self.count + k, self.capacity)
@@ -222,14 +231,14 @@ class PrioritizedReplay:
         prob = leaves[idx] / total
         p_min = leaves[: self.count].min() / total
         weight = (prob / p_min) ** (-beta)  # = (N P(i))^-beta / (N P_min)^-beta
-        state = self.states[idx]
         return ReplayBatch(
             idx=idx,
-            state=state,
+            state=self.states[idx],
             action=self.actions[idx],
             reward=self.rewards[idx],
-            next_state=next_state(state, self.frames[idx], self.n_t),
+            next_state=self.next_states[idx],
             terminal=self.terminals[idx],
+            horizon=self.horizons[idx],
             weight=weight.astype(np.float32),
         )
 
@@ -250,10 +259,11 @@ class PrioritizedReplay:
             "alpha": np.float64(self.alpha),
             "eps": np.float64(self.eps),
             "states": self.states[:n],
-            "frames": self.frames[:n],
+            "next_states": self.next_states[:n],
             "actions": self.actions[:n],
             "rewards": self.rewards[:n],
             "terminals": self.terminals[:n],
+            "horizons": self.horizons[:n],
             "priorities": self.tree.leaves[:n].copy(),
             "max_priority": np.float64(self.max_priority),
             "pos": np.int64(self.pos),
@@ -270,10 +280,16 @@ class PrioritizedReplay:
             )
         n = int(data["count"])
         self.states[:n] = data["states"]
-        self.frames[:n] = data["frames"]
+        if "next_states" not in data:
+            raise ValueError(
+                "a replay of one-step transitions with stored frames (before n-step returns)"
+                " cannot be resumed by this version"
+            )
+        self.next_states[:n] = data["next_states"]
         self.actions[:n] = data["actions"]
         self.rewards[:n] = data["rewards"]
         self.terminals[:n] = data["terminals"]
+        self.horizons[:n] = data["horizons"]
         self.tree = SumTree(self.capacity)
         self.tree.update(np.arange(n), np.asarray(data["priorities"], dtype=np.float64))
         self.max_priority = float(data["max_priority"])

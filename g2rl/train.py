@@ -23,6 +23,7 @@ from torch import nn
 from g2rl.config import G2RLConfig
 from g2rl.ddqn import ddqn_update
 from g2rl.network import G2RLNet, count_parameters
+from g2rl.nstep import NStepBuffer
 from g2rl.replay import PrioritizedReplay
 
 __all__ = [
@@ -231,10 +232,13 @@ def train(
     # -- the learner -------------------------------------------------------------------------
     torch.manual_seed(config.seed)
     online = G2RLNet(config)
+    if config.init_from and not resume:
+        online.load_state_dict(_initial_weights(config))
     target = copy.deepcopy(online)  # theta-: its own tensors, synced on a schedule
     target.requires_grad_(False)
     optimizer = torch.optim.RMSprop(online.parameters(), lr=config.learning_rate)
     replay = PrioritizedReplay.from_config(config)
+    nstep = NStepBuffer(config.envs, config.n_step, config.gamma)
     rng = np.random.default_rng([config.seed, _ACTION_STREAM])  # actions and replay sampling
     env = make_env(config, config.seed, config.envs)
     k = config.envs
@@ -256,6 +260,7 @@ def train(
         target.load_state_dict(ckpt["target"])
         optimizer.load_state_dict(ckpt["optimizer"])
         replay.load(out_dir / REPLAY)
+        nstep.load_state_dict(ckpt["nstep"])
         if (len(replay), replay.pos) != (ckpt["replay"]["count"], ckpt["replay"]["pos"]):
             raise ValueError(f"{out_dir / REPLAY} does not belong to {ckpt_path}")
         rng.bit_generator.state = ckpt["rng"]
@@ -298,6 +303,7 @@ def train(
                 "env": env.state_dict(),
                 "env_state": state,
                 "replay": {"count": len(replay), "pos": replay.pos},
+                "nstep": nstep.state_dict(),
                 "curve": rows,
                 "window": window,
                 "window_losses": window_losses,
@@ -323,7 +329,7 @@ def train(
     while step < config.total_steps:
         tick = time.perf_counter()
         epsilon = linear_schedule(config.eps_start, config.eps_end, config.eps_decay_steps, step)
-        if step < config.warmup_steps:
+        if step < config.warmup_steps and not config.init_from:
             epsilon = 1.0  # the warm-up explores at random
         actions = select_actions(online, state, epsilon, rng, config.n_actions)
         out = env.step(actions)
@@ -333,7 +339,16 @@ def train(
             for ep in out.episodes:
                 if ep.get("end") == "guidance":
                     terminal[ep["env"]] = True
-        replay.add(state, actions, out.reward, out.frame, terminal)
+        ready = nstep.push(state, actions, out.reward, out.next_state, terminal, out.done)
+        if len(ready.action):
+            replay.add(
+                ready.state,
+                ready.action,
+                ready.reward,
+                ready.next_state,
+                ready.terminal,
+                ready.horizon,
+            )
         state = out.state
         prev_step, step = step, step + k
         for ep in out.episodes:
@@ -341,7 +356,8 @@ def train(
             window.append(dict(ep))
             recent.append((float(ep.get("return", np.nan)), bool(ep.get("success", False))))
 
-        if step > config.warmup_steps:  # credit only the transitions after the warm-up
+        # credit only the transitions after the warm-up (once the replay holds a batch)
+        if step > config.warmup_steps and len(replay) >= config.batch_size:
             credit += step - max(prev_step, config.warmup_steps)
             beta = linear_schedule(config.per_beta_start, 1.0, config.per_beta_steps, step)
             while credit >= config.train_every:
@@ -432,6 +448,21 @@ def train(
             )
     bar.close()
     return ckpt_path
+
+
+def _initial_weights(config: G2RLConfig) -> dict[str, torch.Tensor]:
+    """The weights of ``config.init_from``, checked against ``config``'s network."""
+    path = Path(config.init_from)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: init_from names no policy file")
+    data = torch.load(path, weights_only=path.name != CHECKPOINT)
+    saved = G2RLConfig.from_dict(data["config"])
+    shape = ("fov", "input_frames", "conv_channels", "lstm_units", "fc_units", "n_actions")
+    diff = [n for n in shape if getattr(saved, n) != getattr(config, n)]
+    if diff:
+        raise ValueError(f"{path}: a network of other {', '.join(diff)} than this run's")
+    weights: dict[str, torch.Tensor] = {k: v.float() for k, v in data["model"].items()}
+    return weights
 
 
 def load_policy(path: str | Path) -> tuple[G2RLNet, G2RLConfig]:

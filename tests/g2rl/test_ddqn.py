@@ -43,6 +43,16 @@ def test_double_dqn_target_by_hand() -> None:
     assert not y.requires_grad
 
 
+def test_n_step_targets_discount_the_bootstrap_by_gamma_to_the_horizon() -> None:
+    online, target = _table_net(Q_ONLINE), _table_net(Q_TARGET)
+    reward = torch.tensor([0.3, 0.3, 0.3])
+    terminal = torch.tensor([False, False, True])
+    horizon = torch.tensor([1, 3, 4])
+    y = double_dqn_targets(online, target, reward, torch.eye(3), terminal, 0.9, horizon)
+    # the bootstrap of row 1 (target 40) is 3 steps away; the terminal row is the return alone
+    torch.testing.assert_close(y, torch.tensor([0.3 + 0.9 * 20.0, 0.3 + 0.9**3 * 40.0, 0.3]))
+
+
 def test_targets_need_two_distinct_networks() -> None:
     net = _table_net(Q_ONLINE)
     with pytest.raises(ValueError, match="separate copy"):
@@ -82,6 +92,7 @@ def _batch(rng: np.random.Generator, n: int = 8) -> ReplayBatch:
         reward=rng.normal(size=n).astype(np.float32),
         next_state=rng.integers(0, 256, size=(n, 1, 3, 3, 4), dtype=np.uint8),
         terminal=rng.random(n) < 0.3,
+        horizon=np.ones(n, dtype=np.int64),
         weight=rng.uniform(0.2, 1.0, size=n).astype(np.float32),
     )
 

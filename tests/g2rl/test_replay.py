@@ -1,4 +1,4 @@
-"""SumTree and prioritized replay (Schaul et al. 2016): sums, sampling, weights, S' rebuild."""
+"""SumTree and prioritized replay (Schaul et al. 2016): sums, sampling, weights, storage."""
 
 from __future__ import annotations
 
@@ -80,51 +80,52 @@ def test_sumtree_rejects_bad_input() -> None:
 
 
 # -- PrioritizedReplay --------------------------------------------------------------------
-def test_replay_stores_and_rebuilds_next_states() -> None:
+def test_replay_stores_transitions_with_their_next_states_and_horizons() -> None:
     rb = PrioritizedReplay(16, SHAPE, n_t=4)
-    s = _state(3, 0)
-    frames = np.stack([np.full((5, 5, 4), 200 + i, dtype=np.uint8) for i in range(3)])
-    idx = rb.add(s, np.array([0, 1, 4]), np.array([0.1, -0.2, 0.3]), frames, [False, True, False])
+    s, s2 = _state(3, 0), _state(3, 100)
+    idx = rb.add(
+        s, np.array([0, 1, 4]), np.array([0.1, -0.2, 0.3]), s2, [False, True, False], [1, 3, 5]
+    )
     assert list(idx) == [0, 1, 2] and len(rb) == 3
     b = rb.sample(64, beta=0.4, rng=np.random.default_rng(1))
     for j, i in enumerate(b.idx):
         np.testing.assert_array_equal(b.state[j], s[i])
-        np.testing.assert_array_equal(b.next_state[j, :3], s[i, 1:])
-        np.testing.assert_array_equal(b.next_state[j, 3], frames[i])
+        np.testing.assert_array_equal(b.next_state[j], s2[i])
         assert b.action[j] == [0, 1, 4][i]
         assert b.reward[j] == pytest.approx([0.1, -0.2, 0.3][i])
         assert b.terminal[j] == (i == 1)
+        assert b.horizon[j] == [1, 3, 5][i]
     assert b.state.dtype == np.uint8 and b.next_state.dtype == np.uint8
     assert b.weight.shape == (64,) and b.weight.dtype == np.float32
 
 
-def test_next_state_with_fewer_history_frames_keeps_the_empty_slots() -> None:
-    rb = PrioritizedReplay(4, SHAPE, n_t=2)  # the N_t ablation: slots 0, 1 are empty frames
-    s = _state(1, 10)  # slots hold 10, 11, 12, 13
-    rb.add(s, [0], [0.0], np.full((1, 5, 5, 4), 99, dtype=np.uint8), [False])
-    b = rb.sample(1, beta=0.4, rng=np.random.default_rng(0))
-    assert [int(b.next_state[0, j, 0, 0, 0]) for j in range(4)] == [10, 11, 13, 99]
+def test_horizon_defaults_to_one_and_must_be_positive() -> None:
+    rb = PrioritizedReplay(4, SHAPE, n_t=4)
+    rb.add(_state(2, 0), [0, 0], [0.0, 0.0], _state(2, 1), [False, False])
+    assert rb.horizons[:2].tolist() == [1, 1]
+    with pytest.raises(ValueError, match="horizons"):
+        rb.add(_state(1, 0), [0], [0.0], _state(1, 1), [False], [0])
 
 
 def test_replay_is_a_ring_buffer() -> None:
     rb = PrioritizedReplay(5, SHAPE, n_t=4)
     for t in range(3):
-        rb.add(_state(2, 10 * t), np.zeros(2), np.full(2, t), _state(2, 0)[:, 0], np.zeros(2))
+        rb.add(_state(2, 10 * t), np.zeros(2), np.full(2, t), _state(2, 1), np.zeros(2))
     assert len(rb) == 5 and rb.pos == 1
     np.testing.assert_array_equal(rb.rewards, [2, 0, 1, 1, 2])  # slot 0 overwritten at t = 2
 
 
 def test_new_transitions_get_the_largest_priority() -> None:
     rb = PrioritizedReplay(8, SHAPE, n_t=4, alpha=1.0, eps=0.0 + 1e-6)
-    rb.add(_state(2, 0), np.zeros(2), np.zeros(2), _state(2, 0)[:, 0], np.zeros(2))
+    rb.add(_state(2, 0), np.zeros(2), np.zeros(2), _state(2, 1), np.zeros(2))
     rb.update_priorities(np.array([0, 1]), np.array([3.0, 0.5]))
-    rb.add(_state(1, 0), np.zeros(1), np.zeros(1), _state(1, 0)[:, 0], np.zeros(1))
+    rb.add(_state(1, 0), np.zeros(1), np.zeros(1), _state(1, 1), np.zeros(1))
     assert rb.tree.leaves[2] == pytest.approx(3.0 + 1e-6)
 
 
 def test_priorities_are_abs_td_plus_eps_to_the_alpha() -> None:
     rb = PrioritizedReplay(4, SHAPE, n_t=4, alpha=0.6, eps=0.01)
-    rb.add(_state(4, 0), np.zeros(4), np.zeros(4), _state(4, 0)[:, 0], np.zeros(4))
+    rb.add(_state(4, 0), np.zeros(4), np.zeros(4), _state(4, 1), np.zeros(4))
     td = np.array([-2.0, 0.0, 0.5, 1.0])
     rb.update_priorities(np.arange(4), td)
     np.testing.assert_allclose(rb.tree.leaves, (np.abs(td) + 0.01) ** 0.6)
@@ -133,7 +134,7 @@ def test_priorities_are_abs_td_plus_eps_to_the_alpha() -> None:
 
 def test_sampling_frequencies_are_proportional_to_priority() -> None:
     rb = PrioritizedReplay(6, SHAPE, n_t=4, alpha=1.0, eps=1e-9)
-    rb.add(_state(6, 0), np.zeros(6), np.zeros(6), _state(6, 0)[:, 0], np.zeros(6))
+    rb.add(_state(6, 0), np.zeros(6), np.zeros(6), _state(6, 1), np.zeros(6))
     td = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
     rb.update_priorities(np.arange(6), td)
     rng = np.random.default_rng(7)
@@ -148,7 +149,7 @@ def test_sampling_frequencies_are_proportional_to_priority() -> None:
 
 def test_importance_weights_per_sample() -> None:
     rb = PrioritizedReplay(4, SHAPE, n_t=4, alpha=1.0, eps=1e-9)
-    rb.add(_state(4, 0), np.zeros(4), np.zeros(4), _state(4, 0)[:, 0], np.zeros(4))
+    rb.add(_state(4, 0), np.zeros(4), np.zeros(4), _state(4, 1), np.zeros(4))
     p = np.array([1.0, 2.0, 4.0, 8.0])
     rb.update_priorities(np.arange(4), p)
     beta = 0.7
@@ -165,7 +166,7 @@ def test_importance_weights_per_sample() -> None:
 
 def test_stratified_sampling_covers_every_segment() -> None:
     rb = PrioritizedReplay(8, SHAPE, n_t=4)
-    rb.add(_state(8, 0), np.zeros(8), np.zeros(8), _state(8, 0)[:, 0], np.zeros(8))
+    rb.add(_state(8, 0), np.zeros(8), np.zeros(8), _state(8, 1), np.zeros(8))
     # equal priorities, batch = buffer: one draw per segment hits every slot once
     b = rb.sample(8, beta=0.4, rng=np.random.default_rng(0))
     assert sorted(b.idx.tolist()) == list(range(8))
@@ -174,7 +175,12 @@ def test_stratified_sampling_covers_every_segment() -> None:
 def test_save_and_load_round_trip(tmp_path) -> None:
     rb = PrioritizedReplay(10, SHAPE, n_t=3)
     rb.add(
-        _state(7, 5), np.arange(7) % 5, np.linspace(-1, 1, 7), _state(7, 9)[:, 0], np.arange(7) % 2
+        _state(7, 5),
+        np.arange(7) % 5,
+        np.linspace(-1, 1, 7),
+        _state(7, 9),
+        np.arange(7) % 2,
+        np.arange(7) % 3 + 1,
     )
     rb.update_priorities(np.arange(7), np.linspace(0, 3, 7))
     rb.save(tmp_path / "replay.npz")
@@ -194,7 +200,11 @@ def test_replay_rejects_bad_shapes() -> None:
     rb = PrioritizedReplay(4, SHAPE, n_t=4)
     with pytest.raises(ValueError, match="expected states"):
         rb.add(
-            np.zeros((1, 4, 7, 7, 4), np.uint8), [0], [0.0], np.zeros((1, 7, 7, 4), np.uint8), [0]
+            np.zeros((1, 4, 7, 7, 4), np.uint8),
+            [0],
+            [0.0],
+            np.zeros((1, 4, 7, 7, 4), np.uint8),
+            [0],
         )
     with pytest.raises(ValueError, match="empty"):
         rb.sample(2, 0.4, np.random.default_rng(0))

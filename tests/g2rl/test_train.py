@@ -231,6 +231,25 @@ def test_target_network_is_a_separate_copy_synced_on_schedule(tmp_path: Path) ->
     assert all(changed)  # while the online network learned
 
 
+def test_init_from_starts_both_networks_from_a_policy_and_acts_in_the_warm_up(
+    tmp_path: Path,
+) -> None:
+    train(QUICK, tmp_path / "first", progress=False)
+    start = torch.load(tmp_path / "first" / POLICY, weights_only=True)["model"]
+    config = QUICK.replace(
+        init_from=str(tmp_path / "first" / POLICY), target_sync_every=10**6, eps_start=0.3
+    )
+    train(config, tmp_path / "second", progress=False)
+    _assert_same_tensors(_checkpoint(tmp_path / "second")["target"], start)  # never synced
+    curve = pd.read_csv(tmp_path / "second" / CURVE_CSV)
+    assert curve["epsilon"].iloc[0] < 0.3  # the warm-up followed the schedule, not epsilon 1
+
+    with pytest.raises(ValueError, match="lstm_units"):
+        train(config.replace(lstm_units=8), tmp_path / "third", progress=False)
+    with pytest.raises(FileNotFoundError, match="init_from"):
+        train(QUICK.replace(init_from=str(tmp_path / "none.pt")), tmp_path / "4", progress=False)
+
+
 def test_train_refuses_to_overwrite_or_resume_nothing(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         train(QUICK, tmp_path / "none", resume=True, progress=False)
