@@ -1,4 +1,4 @@
-"""The ``g2rl`` command line: ``g2rl train`` runs (or resumes) a G2RL training run."""
+"""The ``g2rl`` command line: train (or resume) a run, evaluate policies, export a checkpoint."""
 
 from __future__ import annotations
 
@@ -177,10 +177,6 @@ def train(
     click.echo(f"learning curve: {out / CURVE_CSV}")
 
 
-if __name__ == "__main__":
-    main()
-
-
 @main.command(context_settings=CONTEXT)
 @click.argument("source", type=click.Path(exists=True, path_type=Path))
 @click.option(
@@ -229,3 +225,63 @@ def export(source: Path, out: Path, half: bool) -> None:
         out,
     )
     click.echo(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, step {meta.get('step')})")
+
+
+@main.command(context_settings=CONTEXT)
+@click.argument("policies", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
+@click.option(
+    "--episodes",
+    type=int,
+    default=96,
+    show_default=True,
+    callback=_at_least_one,
+    help="Held-out episodes per policy.",
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=None,
+    show_default="each policy's training seed",
+    help="Training seed whose held-out episodes (seed + 1,000,003) are played.",
+)
+@click.option(
+    "--threads",
+    type=int,
+    default=1,
+    show_default=True,
+    callback=_at_least_one,
+    help="Torch intra-op threads.",
+)
+def evaluate(policies: tuple[Path, ...], episodes: int, seed: int | None, threads: int) -> None:
+    """Play each policy greedily on held-out training episodes and print its success rate.
+
+    The episodes are those of the evaluations during training (environments seeded with the
+    training seed + 1,000,003: maps, starts and goals the training never saw), never the
+    suites' seeds. A success is an episode that ends at the goal.
+
+    \b
+    Example:
+      g2rl evaluate runs/a/policy_best.pt g2rl/checkpoints/g2rl.pt --episodes 192
+    """
+    import torch
+
+    from g2rl.solver import CheckpointError, load_checkpoint
+    from g2rl.train import EVAL_SEED_OFFSET
+    from g2rl.train import evaluate as run_evaluation
+
+    torch.set_num_threads(threads)
+    for path in policies:
+        try:
+            model, config = load_checkpoint(str(path))
+        except CheckpointError as exc:
+            raise click.ClickException(str(exc)) from None
+        base = config.seed if seed is None else seed
+        result = run_evaluation(model, config, seed=base + EVAL_SEED_OFFSET, episodes=episodes)
+        click.echo(
+            f"{path}: success {result['success_rate']:.1%} of {int(result['episodes'])},"
+            f" mean return {result['mean_return']:.2f}, mean length {result['mean_length']:.1f}"
+        )
+
+
+if __name__ == "__main__":
+    main()

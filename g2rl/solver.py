@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import os
+import pickle
 import zipfile
 from importlib.resources import files
 from pathlib import Path
@@ -66,7 +67,14 @@ def load_checkpoint(path: str, device: str = "cpu") -> tuple[G2RLNet, G2RLConfig
         raise CheckpointError(f"{p}: G2RL checkpoint not found")
     try:
         data = torch.load(p, map_location="cpu", weights_only=p.name != CHECKPOINT)
-    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError) as exc:
+    except (
+        RuntimeError,
+        EOFError,
+        OSError,
+        zipfile.BadZipFile,
+        ValueError,
+        pickle.UnpicklingError,
+    ) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise CheckpointError(f"{p}: not a readable G2RL checkpoint (truncated?): {msg}") from None
     if not isinstance(data, dict) or "model" not in data or "config" not in data:

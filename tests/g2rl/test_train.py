@@ -23,6 +23,7 @@ from g2rl.train import (
     CHECKPOINT,
     CURVE_CSV,
     CURVE_PARQUET,
+    EVAL_SEED_OFFSET,
     POLICY,
     POLICY_BEST,
     REPLAY,
@@ -340,3 +341,21 @@ def test_cli_help() -> None:
     assert result.exit_code == 0, result.output
     for option in ("--config", "--reward", "--steps", "--envs", "--threads", "--out", "--resume"):
         assert option in result.output
+
+
+def test_cli_evaluate_reports_the_held_out_success_of_each_policy(tmp_path: Path) -> None:
+    train(QUICK, tmp_path / "run", progress=False)
+    policy = tmp_path / "run" / POLICY
+    model, config = load_policy(policy)
+    expected = evaluate(model, config, seed=QUICK.seed + EVAL_SEED_OFFSET, episodes=4)
+    result = CliRunner().invoke(main, ["evaluate", str(policy), str(policy), "--episodes", "4"])
+    assert result.exit_code == 0, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 2 and lines[0] == lines[1], result.output
+    assert f"success {expected['success_rate']:.1%} of 4" in lines[0], result.output
+
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(b"not a checkpoint")
+    bad = CliRunner().invoke(main, ["evaluate", str(broken)])
+    assert bad.exit_code == 1, bad.output
+    assert "broken.pt" in bad.output, bad.output
