@@ -58,11 +58,13 @@ class G2RLConfig:
     # -- learner (section "Training and Testing") ------------------------------------------
     learning_rate: float = 3e-5
     """RMSprop learning rate."""
-    gamma: float = 0.95
-    """Discount. Not given by the paper. With equation (1) the gap between following the
-    guidance and idling is ``0.01 + (1 - gamma) V``: at 0.99 it is 1-2 % of the Q-values and
-    the greedy policy of our first run idled and drifted as epsilon fell; 0.95 keeps a 5 %
-    gap and a 20-step horizon, beyond the field of view (docs/g2rl.md)."""
+    gamma: float = 0.9
+    """Discount. Not given by the paper. Idle is the one action whose next state is almost
+    its own state, so it bootstraps on its own estimate and an over-estimate grows by
+    ``1 / (1 - gamma)`` along an idle loop; greedy policies trained at 0.99 and 0.95 came to
+    idle beside (or short of) their goals as epsilon fell. 0.9 still looks 10 steps ahead,
+    beyond the field of view, and gave the best held-out policy (docs/g2rl.md, "The third
+    round of runs")."""
     batch_size: int = 32
     """N_b."""
     eps_start: float = 1.0
@@ -73,12 +75,11 @@ class G2RLConfig:
     """Gradient updates between copies of the online network into the target network.
     Not given by the paper (2,000 in our first run: too few syncs in 50k updates for values to
     propagate along 100-cell guidance)."""
-    n_step: int = 5
-    """Steps per return of the targets (n-step returns, Hessel et al. 2018; the paper's
-    equation (2) is n = 1). Where arriving pays only r1 + r3 one-step bootstrapping kept
-    the Q-values near the goal at 0.5-0.6 against true values below 0.09, and the greedy
-    robot idled beside its goal (docs/g2rl.md, "n-step returns"); n steps ground the values
-    within n cells of the goal in rewards actually received."""
+    n_step: int = 1
+    """Steps per return of the targets (n-step returns, Hessel et al. 2018); 1 is the paper's
+    equation (2). With n = 5 our runs learned more slowly from scratch (the returns are those
+    of the exploring policy) and a second stage from a trained network collapsed, so it is an
+    option, off by default (docs/g2rl.md, "The third round of runs")."""
     train_every: int = 4
     """Environment steps (transitions, summed over environments) per gradient update.
     Not given by the paper; 4 is the DQN convention."""

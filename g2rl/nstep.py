@@ -37,7 +37,7 @@ class NStepBuffer:
     state). With ``n = 1`` this is the one-step transition of equation (2).
 
     Multi-step targets are the standard DQN extension of Rainbow (Hessel et al. 2018); the
-    paper does not use them (docs/g2rl.md, "n-step returns").
+    paper does not use them (docs/g2rl.md, "The third round of runs").
 
     Parameters
     ----------
