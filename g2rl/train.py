@@ -452,17 +452,17 @@ def train(
 
 def _initial_weights(config: G2RLConfig) -> dict[str, torch.Tensor]:
     """The weights of ``config.init_from``, checked against ``config``'s network."""
+    from g2rl.solver import load_checkpoint
+
     path = Path(config.init_from)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: init_from names no policy file")
-    data = torch.load(path, weights_only=path.name != CHECKPOINT)
-    saved = G2RLConfig.from_dict(data["config"])
+    model, saved = load_checkpoint(str(path))  # a CheckpointError (ValueError) names the file
     shape = ("fov", "input_frames", "conv_channels", "lstm_units", "fc_units", "n_actions")
     diff = [n for n in shape if getattr(saved, n) != getattr(config, n)]
     if diff:
         raise ValueError(f"{path}: a network of other {', '.join(diff)} than this run's")
-    weights: dict[str, torch.Tensor] = {k: v.float() for k, v in data["model"].items()}
-    return weights
+    return model.state_dict()
 
 
 def load_policy(path: str | Path) -> tuple[G2RLNet, G2RLConfig]:
