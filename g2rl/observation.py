@@ -262,8 +262,8 @@ def next_state(state: np.ndarray, frame: np.ndarray, n_t: int) -> np.ndarray:
     """S_{t+1} from S_t and the new frame I_{t+1}, exactly as :class:`FrameHistory` builds it.
 
     The last ``n_t`` slots shift left by one (the oldest of them is dropped) and
-    ``frame`` goes last; slots before them are copied unchanged (empty frames). The
-    replay stores S_t and I_{t+1} only and rebuilds S_{t+1} with this.
+    ``frame`` goes last; slots before them are copied unchanged (empty frames). (The
+    replay stores whole next states since n-step returns; this pins the frame history.)
 
     Parameters
     ----------
