@@ -1,0 +1,95 @@
+"""How often each solver's robots were blocked, and whether they kept trying the same move.
+
+Usage::
+
+    python scripts/collision_runs.py runs/single-replanning runs/single-g2rl
+
+Reads ``agents.parquet`` of each results directory (the ``actions`` the simulator executed and
+the ``intended`` ones the policy chose) and prints, per solver and scenario (and over all the
+scenarios of the directory, ``(all)``): steps, idle
+choices, collisions (a chosen move that was rolled back) per step, and the share of collisions
+that belong to a run of at least ``--long`` consecutive collisions: a robot retrying a blocked
+move step after step (a greedy policy whose state does not change repeats its action).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from mapfbench.grid import IDLE
+from mapfbench.metrics import decode_actions
+
+__all__ = ["collision_runs", "main"]
+
+
+def collision_runs(executed: np.ndarray, intended: np.ndarray) -> list[int]:
+    """Lengths of the runs of consecutive collisions (``intended`` move not ``executed``).
+
+    ``executed`` may be shorter: the results keep no trailing idle steps, so it is padded
+    with Idle to the length of ``intended``."""
+    done = np.full(len(intended), IDLE, dtype=np.int8)
+    done[: len(executed)] = executed[: len(intended)]
+    hit = done != np.asarray(intended)
+    if not hit.any():
+        return []
+    edges = np.diff(np.concatenate([[0], hit.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return (ends - starts).tolist()
+
+
+def summarize_dir(path: Path, long: int) -> pd.DataFrame:
+    """One row per (solver, scenario) of a results directory."""
+    agents = pd.read_parquet(path / "agents.parquet")
+    if "intended" not in agents.columns:
+        raise SystemExit(f"{path / 'agents.parquet'}: no 'intended' column (chosen actions)")
+    rows = []
+    whole = agents.assign(scenario="(all)")
+    groups = list(agents.groupby(["solver", "scenario"], sort=True))
+    groups += list(whole.groupby(["solver", "scenario"], sort=True))
+    for (solver, scenario), group in sorted(groups, key=lambda kv: kv[0]):
+        steps = idle = collisions = in_long = 0
+        counted = int(group["collisions"].sum())
+        for executed, intended in zip(group["actions"], group["intended"], strict=True):
+            done, chosen = decode_actions(executed), decode_actions(intended)
+            runs = collision_runs(done, chosen)
+            steps += len(chosen)
+            idle += int(np.count_nonzero(chosen == IDLE))
+            collisions += sum(runs)
+            in_long += sum(r for r in runs if r >= long)
+        if collisions != counted:
+            raise SystemExit(
+                f"{path}: {solver} / {scenario}: {collisions} collisions from the actions, "
+                f"{counted} in the 'collisions' column"
+            )
+        rows.append(
+            {
+                "solver": solver,
+                "scenario": scenario,
+                "steps": steps,
+                "idle %": round(100 * idle / max(steps, 1), 1),
+                "collisions %": round(100 * collisions / max(steps, 1), 1),
+                f"in runs >= {long} %": round(100 * in_long / max(collisions, 1), 1),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", nargs="+", type=Path, help="results directories")
+    parser.add_argument("--long", type=int, default=10, help="a long run has this many")
+    args = parser.parse_args()
+    table = pd.concat([summarize_dir(d, args.long) for d in args.dirs], ignore_index=True)
+    cols = list(table.columns)
+    print("| " + " | ".join(cols) + " |")
+    print("|" + "---|" * len(cols))
+    for row in table.itertuples(index=False):
+        print("| " + " | ".join(str(v) for v in row) + " |")
+
+
+if __name__ == "__main__":
+    main()
