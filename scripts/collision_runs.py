@@ -23,7 +23,7 @@ import pandas as pd
 from mapfbench.grid import IDLE
 from mapfbench.metrics import decode_actions
 
-__all__ = ["collision_runs", "main"]
+__all__ = ["collision_runs", "main", "summarize_dir"]
 
 
 def collision_runs(executed: np.ndarray, intended: np.ndarray) -> list[int]:
@@ -42,17 +42,13 @@ def collision_runs(executed: np.ndarray, intended: np.ndarray) -> list[int]:
 
 
 def summarize_dir(path: Path, long: int) -> pd.DataFrame:
-    """One row per (solver, scenario) of a results directory."""
+    """One row per (solver, scenario) of a results directory, and one per solver over all."""
     agents = pd.read_parquet(path / "agents.parquet")
     if "intended" not in agents.columns:
         raise SystemExit(f"{path / 'agents.parquet'}: no 'intended' column (chosen actions)")
-    rows = []
-    whole = agents.assign(scenario="(all)")
-    groups = list(agents.groupby(["solver", "scenario"], sort=True))
-    groups += list(whole.groupby(["solver", "scenario"], sort=True))
-    for (solver, scenario), group in sorted(groups, key=lambda kv: kv[0]):
+    counts = []
+    for (solver, scenario), group in agents.groupby(["solver", "scenario"], sort=True):
         steps = idle = collisions = in_long = 0
-        counted = int(group["collisions"].sum())
         for executed, intended in zip(group["actions"], group["intended"], strict=True):
             done, chosen = decode_actions(executed), decode_actions(intended)
             runs = collision_runs(done, chosen)
@@ -60,22 +56,28 @@ def summarize_dir(path: Path, long: int) -> pd.DataFrame:
             idle += int(np.count_nonzero(chosen == IDLE))
             collisions += sum(runs)
             in_long += sum(r for r in runs if r >= long)
+        counted = int(group["collisions"].sum())
         if collisions != counted:
             raise SystemExit(
                 f"{path}: {solver} / {scenario}: {collisions} collisions from the actions, "
                 f"{counted} in the 'collisions' column"
             )
-        rows.append(
-            {
-                "solver": solver,
-                "scenario": scenario,
-                "steps": steps,
-                "idle %": round(100 * idle / max(steps, 1), 1),
-                "collisions %": round(100 * collisions / max(steps, 1), 1),
-                f"in runs >= {long} %": round(100 * in_long / max(collisions, 1), 1),
-            }
-        )
-    return pd.DataFrame(rows)
+        counts.append((solver, scenario, steps, idle, collisions, in_long))
+    raw = pd.DataFrame(counts, columns=["solver", "scenario", "steps", "idle", "hit", "long"])
+    whole = raw.groupby("solver", as_index=False)[["steps", "idle", "hit", "long"]].sum()
+    raw = pd.concat([raw, whole.assign(scenario="(all)")], ignore_index=True)
+    raw = raw.sort_values(["solver", "scenario"], ignore_index=True)
+    steps, hits = raw["steps"].clip(lower=1), raw["hit"].clip(lower=1)
+    return pd.DataFrame(
+        {
+            "solver": raw["solver"],
+            "scenario": raw["scenario"],
+            "steps": raw["steps"],
+            "idle %": (100 * raw["idle"] / steps).round(1),
+            "collisions %": (100 * raw["hit"] / steps).round(1),
+            f"in runs >= {long} %": (100 * raw["long"] / hits).round(1),
+        }
+    )
 
 
 def main() -> None:
