@@ -1,0 +1,85 @@
+"""Compare G2RL checkpoints on a suite's scenarios drawn from another seed (validation pairs).
+
+Usage::
+
+    python scripts/validate_checkpoints.py g2rl/checkpoints/g2rl.pt runs/a/policy-70000.pt \
+        --out runs/validation --limit 20
+
+Runs the suite's scenarios (default ``scenarios/paper/single.toml``: the paper's maps,
+Manhattan distances and time-out of twice the Manhattan distance) with the suite seed replaced
+by ``--seed``, so the maps, pairs and obstacles are new ones and never the evaluation seeds of
+``docs/reproduction.md``; one solver ``g2rl:checkpoint=FILE`` per checkpoint. Prints, per
+checkpoint, the success rate of every scenario, the successes in all and the mean moving cost
+of the successful runs. This is the measure to choose a checkpoint by: it has the suite's
+time-out, which the training's held-out episodes (N_m = 50 + 10 L steps) do not.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import argparse
+from pathlib import Path
+
+import pandas as pd
+
+from mapfbench.report import load_results
+from mapfbench.runner import run_suite
+from mapfbench.scenario import load_suite
+from mapfbench.solvers import parse_spec
+
+__all__ = ["main", "validation_table"]
+
+SINGLE = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "single.toml"
+
+
+def validation_table(runs: pd.DataFrame, scenarios: list[str] | None = None) -> pd.DataFrame:
+    """One row per solver label: success % per scenario, successes, runs, mean moving cost.
+
+    ``scenarios`` orders the columns (the suite's order); by default they are sorted.
+    """
+    table = (
+        runs.assign(success=runs["success"].fillna(False).astype(bool))
+        .pivot_table(index="solver", columns="scenario", values="success", aggfunc="mean")
+        .mul(100.0)
+        .round(0)
+    )
+    if scenarios is not None:
+        table = table[[s for s in scenarios if s in table.columns]]
+    grouped = runs.groupby("solver")
+    table["successes"] = grouped["success"].apply(lambda s: int(s.fillna(False).sum()))
+    table["runs"] = grouped.size()
+    table["moving_cost"] = grouped["moving_cost_mean"].mean().round(3)
+    return table
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoints", nargs="+", help="policy.pt / shipped .pt files")
+    parser.add_argument("--suite", default=str(SINGLE))
+    parser.add_argument("--seed", type=int, default=31337, help="replaces the suite's seed")
+    parser.add_argument("--limit", type=int, default=20, help="instances per scenario")
+    parser.add_argument("--solver", default="g2rl", help="g2rl or g2rl-naive")
+    parser.add_argument("--out", required=True, help="results directory (resumed if present)")
+    parser.add_argument("--jobs", type=int, default=1)
+    args = parser.parse_args(argv)
+    suite = load_suite(args.suite, seed=args.seed)
+    base = load_suite(args.suite)
+    if args.seed == base.seed:
+        parser.error(f"--seed {args.seed} is the suite's own seed: validate on other pairs")
+    for path in args.checkpoints:
+        if not Path(path).is_file():
+            parser.error(f"no such checkpoint: {path}")
+    solvers = [parse_spec(f"{args.solver}:checkpoint={p}") for p in args.checkpoints]
+    run_suite(suite, args.out, solvers=solvers, jobs=args.jobs, limit=args.limit, resume=True)
+    runs = load_results(args.out).runs
+    labels = [s.label for s in solvers]
+    with pd.option_context("display.width", 250, "display.max_columns", 30):
+        order = [s.name for s in suite.scenarios]
+        print(validation_table(runs[runs["solver"].isin(labels)], order).to_string())
+
+
+if __name__ == "__main__":
+    main()
