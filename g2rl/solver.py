@@ -132,14 +132,29 @@ class G2RLPolicy(Policy):
         ``cpu``, or ``cuda`` where a GPU is present.
     seed : int
         Mixed into the instance's solver stream for the guidance's tie-breaking.
+    backoff : float
+        Probability that a robot whose last move was rolled back waits one step instead of
+        taking its greedy action (default 0.5, as the re-planning and ORCA baselines). A robot
+        and a dynamic obstacle entering one free cell together are both rolled back (DESIGN
+        section 2), the obstacle mostly retries, and a greedy robot sees the same frames and
+        retries too; two G2RL robots do the same to each other. 0 is plain greedy execution,
+        the paper's rule (docs/g2rl.md, "Executing the policy").
     """
 
     observability: ClassVar = "local"
     shipped_name: ClassVar[str] = "g2rl.pt"
 
     def __init__(
-        self, *, checkpoint: str = "", threads: int = 1, device: str = "cpu", seed: int = 0
+        self,
+        *,
+        checkpoint: str = "",
+        threads: int = 1,
+        device: str = "cpu",
+        seed: int = 0,
+        backoff: float = 0.5,
     ) -> None:
+        if not 0.0 <= backoff < 1.0:
+            raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
@@ -154,13 +169,20 @@ class G2RLPolicy(Policy):
         self.model, self.config = load_checkpoint(path, device)
         self.device = device
         self.seed = seed
+        self.backoff = float(backoff)
         self.radius: int = self.config.radius
         self._torch = torch
 
     def reset(self, problem: Problem) -> None:
         n = problem.num_agents
         grid = problem.grid
-        rng = np.random.default_rng([int(self.seed) & 0xFFFFFFFF, *_stream(problem)])
+        stream = [int(self.seed) & 0xFFFFFFFF, *_stream(problem)]
+        rng = np.random.default_rng(stream)
+        # a second generator, so that backing off never changes the guidance's tie-breaking
+        self._backoff_rng = np.random.default_rng([*stream, 1])
+        self._last_cell = np.array(problem.starts, dtype=np.int64, copy=True)
+        self._last_action = np.full(n, IDLE, dtype=np.int64)
+        self.backoff_waits = 0
         self.progress = GuidanceProgress(n, grid.shape, self.config.radius)
         self.history = FrameHistory(n, self.config)
         self.stuck = np.zeros(n, dtype=bool)  # goal unreachable on the static map: idle
@@ -194,12 +216,31 @@ class G2RLPolicy(Policy):
         with torch.inference_mode():
             x = torch.from_numpy(state).to(self.device)
             q = self.model(x)
-        actions[idx] = q.argmax(dim=1).cpu().numpy()
+        chosen = q.argmax(dim=1).cpu().numpy()
+        if self.backoff > 0.0:
+            # a robot that chose a move and is still where it was has been rolled back
+            rolled = (self._last_action[idx] != IDLE) & (
+                obs.positions[idx] == self._last_cell[idx]
+            ).all(axis=1)
+            who = np.flatnonzero(rolled)
+            if len(who):
+                wait = who[self._backoff_rng.random(len(who)) < self.backoff]
+                chosen[wait] = IDLE
+                self.backoff_waits += len(wait)
+        actions[idx] = chosen
+        self._last_action[idx] = chosen
+        self._last_cell[idx] = obs.positions[idx]
         return actions
 
     def stats(self) -> dict[str, float | int | str]:
-        """The guidance of every robot, for ``mapfbench render`` (``stat_guidance``)."""
-        return {"guidance": encode_run_guidance(self._events)} if hasattr(self, "_events") else {}
+        """The guidance of every robot, for ``mapfbench render`` (``stat_guidance``), and
+        ``backoff_waits`` (steps a rolled-back robot waited instead of acting greedily)."""
+        if not hasattr(self, "_events"):
+            return {}
+        return {
+            "guidance": encode_run_guidance(self._events),
+            "backoff_waits": self.backoff_waits,
+        }
 
 
 class G2RLNaivePolicy(G2RLPolicy):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -198,6 +199,8 @@ def test_bad_parameters_fail_fast(tiny_ckpt):
         G2RLPolicy(checkpoint=tiny_ckpt, threads=0)
     with pytest.raises(ValueError, match="device"):
         G2RLPolicy(checkpoint=tiny_ckpt, device="tpu")
+    with pytest.raises(ValueError, match="backoff"):
+        G2RLPolicy(checkpoint=tiny_ckpt, backoff=1.0)
 
 
 def test_job_for_g2rl_spec_parses_checkpoint_parameter(tiny_ckpt, tmp_path):
@@ -248,3 +251,60 @@ def test_export_writes_a_half_precision_checkpoint_the_policy_loads(tiny_ckpt, t
     empty.mkdir()
     res = CliRunner().invoke(main, ["export", str(empty), "--out", str(out)])
     assert res.exit_code == 1 and "not found" in res.output, res.output
+
+
+def _always(policy: G2RLPolicy, action: int) -> None:
+    q = torch.zeros(5)
+    q[action] = 1.0
+    policy.model.forward = lambda x: q.repeat(len(x), 1)  # type: ignore[method-assign]
+
+
+def _play(policy: G2RLPolicy, problem: Problem, steps: int) -> list[int]:
+    policy.reset(problem)
+    sim = Simulator(problem)
+    out = []
+    for _ in range(steps):
+        a = policy.act(sim.observe("local", policy.radius))
+        out.append(int(a[0]))
+        sim.step(a)
+    return out
+
+
+def _wall_problem() -> Problem:
+    # the robot stands on the east edge: a move Right never happens
+    return Problem(Grid(np.zeros((6, 6), dtype=bool)), [(0, 5)], [(5, 0)], max_steps=200, seed=1)
+
+
+def test_backoff_zero_repeats_a_rolled_back_move(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0)
+    _always(policy, 3)
+    assert _play(policy, _wall_problem(), 60) == [3] * 60
+    assert policy.stats()["backoff_waits"] == 0
+
+
+def test_backoff_waits_after_rolled_back_moves_only(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.5)
+    _always(policy, 3)
+    actions = _play(policy, _wall_problem(), 200)
+    idles = actions.count(4)
+    assert actions[0] == 3  # nothing rolled back yet
+    assert 40 <= idles <= 100  # about 1/3 of the steps: R, then I with p 0.5
+    # a wait is not a rolled-back move, so the robot never waits twice in a row
+    assert all(not (a == b == 4) for a, b in itertools.pairwise(actions))
+    assert policy.stats()["backoff_waits"] == idles
+
+
+def test_backoff_leaves_moves_that_happen_alone(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.9)
+    _always(policy, 1)  # Down, along the free west column of a 6 x 6 map
+    problem = Problem(Grid(np.zeros((6, 6), dtype=bool)), [(0, 0)], [(5, 5)], max_steps=5, seed=1)
+    assert _play(policy, problem, 5) == [1] * 5
+    assert policy.stats()["backoff_waits"] == 0
+
+
+def test_backoff_does_not_change_the_guidance(tiny_ckpt):
+    problem = _problem()
+    a, b = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0), G2RLPolicy(checkpoint=tiny_ckpt)
+    a.reset(problem)
+    b.reset(problem)
+    assert a.stats()["guidance"] == b.stats()["guidance"]
