@@ -62,6 +62,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=31337, help="replaces the suite's seed")
     parser.add_argument("--limit", type=int, default=20, help="instances per scenario")
     parser.add_argument("--solver", default="g2rl", help="g2rl or g2rl-naive")
+    parser.add_argument(
+        "--params", default="", help="more solver parameters, as in backoff=0 or backoff=0,seed=1"
+    )
     parser.add_argument("--out", required=True, help="results directory (resumed if present)")
     parser.add_argument("--jobs", type=int, default=1)
     args = parser.parse_args(argv)
@@ -72,7 +75,8 @@ def main(argv: list[str] | None = None) -> None:
     for path in args.checkpoints:
         if not Path(path).is_file():
             parser.error(f"no such checkpoint: {path}")
-    solvers = [parse_spec(f"{args.solver}:checkpoint={p}") for p in args.checkpoints]
+    extra = f",{args.params}" if args.params else ""
+    solvers = [parse_spec(f"{args.solver}:checkpoint={p}{extra}") for p in args.checkpoints]
     run_suite(suite, args.out, solvers=solvers, jobs=args.jobs, limit=args.limit, resume=True)
     runs = load_results(args.out).runs
     labels = [s.label for s in solvers]
