@@ -1,0 +1,73 @@
+"""What the robots that did not arrive were doing at the end of their runs.
+
+Usage::
+
+    python scripts/stalled_robots.py results/multi-g2rl [--window 30]
+
+For every robot of a results directory that did not reach its goal, the last ``--window``
+steps of its executed and chosen actions (``agents.parquet``) are classed as *pushing* (more
+than 30% of them chosen moves that were rolled back), *stalled* (otherwise, the robot stayed
+within 3 cells: waiting or oscillating) or *moving*. Prints the counts per solver and scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from mapfbench.grid import IDLE
+from mapfbench.metrics import decode_actions, replay_actions
+from mapfbench.report import load_results
+
+__all__ = ["classify", "main"]
+
+
+def classify(
+    start: tuple[int, int], executed: np.ndarray, chosen: np.ndarray, window: int = 30
+) -> str:
+    """``pushing``, ``stalled`` or ``moving`` over the last ``window`` steps of one robot.
+
+    ``executed`` may be shorter than ``chosen`` (trailing idle steps are not stored).
+    """
+    done = np.full(len(chosen), IDLE, dtype=np.int8)
+    done[: len(executed)] = executed
+    tail = slice(max(0, len(chosen) - window), len(chosen))
+    if len(chosen) and ((chosen[tail] != IDLE) & (done[tail] == IDLE)).mean() > 0.3:
+        return "pushing"
+    cells = {tuple(p) for p in replay_actions(start, done)[-window:]}
+    return "stalled" if len(cells) <= 3 else "moving"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", nargs="+")
+    parser.add_argument("--window", type=int, default=30)
+    args = parser.parse_args(argv)
+    agents = load_results(args.results).agents
+    left = agents[~agents["reached"].astype(bool)]
+    counts: dict[tuple[str, str], collections.Counter[str]] = collections.defaultdict(
+        collections.Counter
+    )
+    records: list[dict[Any, Any]] = left.to_dict("records")
+    for r in records:
+        kind = classify(
+            (int(r["start_row"]), int(r["start_col"])),
+            decode_actions(str(r["actions"])),
+            decode_actions(str(r["intended"])),
+            args.window,
+        )
+        counts[(str(r["solver"]), str(r["scenario"]))][kind] += 1
+        counts[(str(r["solver"]), "(all)")][kind] += 1
+    rows = [
+        {"solver": s, "scenario": sc, **{k: c[k] for k in ("stalled", "pushing", "moving")}}
+        for (s, sc), c in sorted(counts.items())
+    ]
+    print(pd.DataFrame(rows).to_string(index=False))
+
+
+if __name__ == "__main__":
+    main()
