@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -10,12 +9,9 @@ import pandas as pd
 import pytest
 
 from mapfbench.metrics import encode_actions
+from tests.scripts import load_script
 
-_PATH = Path(__file__).resolve().parents[2] / "scripts" / "collision_runs.py"
-_spec = importlib.util.spec_from_file_location("collision_runs", _PATH)
-assert _spec is not None and _spec.loader is not None
-collision_runs_script = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(collision_runs_script)
+collision_runs_script = load_script("collision_runs")
 
 U, D, L, R, W = 0, 1, 2, 3, 4
 

@@ -2,16 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
-_PATH = Path(__file__).resolve().parents[2] / "scripts" / "stalled_robots.py"
-_spec = importlib.util.spec_from_file_location("stalled_robots", _PATH)
-assert _spec is not None and _spec.loader is not None
-stalled_script = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(stalled_script)
+from tests.scripts import load_script
+
+stalled_script = load_script("stalled_robots")
 
 U, D, L, R, W = 0, 1, 2, 3, 4
 

@@ -2,17 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pandas as pd
 import pytest
 
-_PATH = Path(__file__).resolve().parents[2] / "scripts" / "validate_checkpoints.py"
-_spec = importlib.util.spec_from_file_location("validate_checkpoints", _PATH)
-assert _spec is not None and _spec.loader is not None
-validate_script = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(validate_script)
+from tests.scripts import load_script
+
+validate_script = load_script("validate_checkpoints")
 
 
 def _runs() -> pd.DataFrame:
