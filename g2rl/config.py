@@ -120,6 +120,14 @@ class G2RLConfig:
     """N_m = episode_base_steps + episode_steps_per_ne x N_e (see ``ne_mode``)."""
     ne_mode: str = "guidance"
     """What N_e in N_m means; see docs/g2rl.md."""
+    near_goal_share: float = 0.0
+    """Share of training episodes whose goal is drawn among the cells within
+    ``near_goal_radius`` steps (Manhattan) of the start, not from the whole map (not in the
+    paper, whose goals are any free cell; 0 keeps its rule). Reaching the goal is the only
+    terminal transition, under 1% of the paper's transitions; docs/g2rl.md, "The sixth round".
+    Evaluations always use the paper's rule."""
+    near_goal_radius: int = 10
+    """See ``near_goal_share``."""
     rerandomize_every: int = 50
     """Episodes after which the dynamic obstacles' starts and goals are re-randomized."""
     rerandomize_maps: bool = True
@@ -139,6 +147,9 @@ class G2RLConfig:
     """Environment steps between checkpoints."""
     log_every: int = 1_000
     """Environment steps between learning-curve rows."""
+    keep_policies: bool = False
+    """Also keep the policy of every checkpoint as ``policy-STEP.pt`` (about 5 MB each), for
+    choosing a checkpoint afterwards on validation pairs (scripts/validate_checkpoints.py)."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Free-form settings recorded with a run (ignored by the code)."""
     eval_every: int = 20_000
@@ -164,6 +175,10 @@ class G2RLConfig:
             raise ValueError(f"n_step must be >= 1, got {self.n_step}")
         if self.warmup_steps < self.batch_size:
             raise ValueError("warmup_steps must be at least batch_size")
+        if not 0.0 <= self.near_goal_share <= 1.0:
+            raise ValueError(f"near_goal_share must be in [0, 1], got {self.near_goal_share}")
+        if self.near_goal_radius < 1:
+            raise ValueError(f"near_goal_radius must be >= 1, got {self.near_goal_radius}")
 
     @property
     def radius(self) -> int:

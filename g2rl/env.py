@@ -224,6 +224,14 @@ class TrainingEnv:
         self._worlds[(env, family)] = world
         return world
 
+    def _near_goal(self, cells: np.ndarray, s: int, w: int, rng: np.random.Generator) -> int:
+        """A cell of ``cells`` (flat ids) other than ``s`` within ``near_goal_radius`` of it."""
+        dist = np.abs(cells // w - s // w) + np.abs(cells % w - s % w)
+        near = cells[(dist > 0) & (dist <= self.config.near_goal_radius)]
+        if len(near) == 0:  # s alone in its part of the component: any other cell
+            near = cells[cells != s]
+        return int(near[rng.integers(len(near))])
+
     def _begin(self, env: int) -> None:
         """Start episode ``self._episode[env]`` of ``env`` and push its first frame."""
         cfg = self.config
@@ -233,10 +241,13 @@ class TrainingEnv:
         world = self._world(env, family, j // cfg.rerandomize_every)
         grid = world.grid
         s = int(world.starts[rng.integers(len(world.starts))])
+        w = grid.width
         g = int(world.goals[rng.integers(len(world.goals) - 1)])
         if g == s:  # uniform over the other cells: s's slot maps to the last one
             g = int(world.goals[-1])
-        w = grid.width
+        # drawn only when asked for, so that runs without it keep their episodes
+        if cfg.near_goal_share > 0.0 and rng.random() < cfg.near_goal_share:
+            g = self._near_goal(world.goals, s, w, rng)
         start, goal = (s // w, s % w), (g // w, g % w)
         path = global_guidance(grid, start, goal, rng)
         length = len(path) - 1

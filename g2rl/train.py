@@ -36,6 +36,7 @@ __all__ = [
     "REPLAY",
     "RESUME_MAY_CHANGE",
     "evaluate",
+    "kept_policy_name",
     "linear_schedule",
     "load_policy",
     "select_actions",
@@ -59,6 +60,7 @@ RESUME_MAY_CHANGE = frozenset(
         "threads",
         "checkpoint_every",
         "log_every",
+        "keep_policies",
         "eval_every",
         "eval_episodes",
         "extra",
@@ -139,6 +141,11 @@ def _write_curve(out_dir: Path, rows: list[dict[str, Any]]) -> None:
     frame = pd.DataFrame(rows)
     frame.to_csv(out_dir / CURVE_CSV, index=False)
     frame.to_parquet(out_dir / CURVE_PARQUET, index=False)
+
+
+def kept_policy_name(step: int) -> str:
+    """File name of the policy kept at ``step`` when ``keep_policies`` is set."""
+    return f"policy-{step}.pt"
 
 
 def _atomic_torch_save(obj: Any, path: Path) -> None:
@@ -284,6 +291,10 @@ def train(
         replay.save(out_dir / REPLAY)  # first: the checkpoint names the replay it matches
         common = {"config": config.to_dict(), "versions": versions(), "step": step}
         _atomic_torch_save({"model": online.state_dict(), **common}, out_dir / POLICY)
+        if config.keep_policies:
+            _atomic_torch_save(
+                {"model": online.state_dict(), **common}, out_dir / kept_policy_name(step)
+            )
         _atomic_torch_save(
             {
                 **common,
@@ -501,6 +512,8 @@ def evaluate(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     k = envs or min(config.envs, episodes)
+    if config.near_goal_share:  # held-out episodes follow the paper's rule
+        config = config.replace(near_goal_share=0.0)
     env = (env_factory or _training_env)(config, seed, k)
     rng = np.random.default_rng([seed, _EVAL_STREAM])
     quota = np.full(k, episodes // k) + (np.arange(k) < episodes % k)

@@ -180,6 +180,32 @@ def test_episodes_start_on_free_connected_cells_with_shortest_guidance() -> None
     assert checked > 10
 
 
+def test_near_goal_share_draws_that_share_of_goals_near_the_start() -> None:
+    def distances(config: G2RLConfig) -> list[int]:
+        """Start-goal distance of the first 60 episodes that begin after a reset."""
+        env = TrainingEnv(config, seed=3)
+        env.reset()
+        rng = np.random.default_rng(0)
+        out: list[int] = []
+        while len(out) < 60:
+            for i in np.flatnonzero(env.step(rng.integers(0, 5, size=4)).done).tolist():
+                out.append(int(np.abs(env.guidance(i, remaining=False)[0] - env.goals[i]).sum()))
+        return out[:60]
+
+    config = SMALL.replace(map_families=("random",), static_density=(0.1,), dynamic_density=(0.0,))
+    paper = distances(config)
+    near = distances(config.replace(near_goal_share=1.0, near_goal_radius=3))
+    half = distances(config.replace(near_goal_share=0.5, near_goal_radius=3))
+    assert all(1 <= d <= 3 for d in near)
+    assert sum(d > 3 for d in paper) > 40  # the paper's rule: anywhere on the 20x20 map
+    assert 15 <= sum(d <= 3 for d in half) <= 45
+    assert distances(config.replace(near_goal_share=0.0, near_goal_radius=3)) == paper
+    with pytest.raises(ValueError, match="near_goal_share"):
+        config.replace(near_goal_share=1.5)
+    with pytest.raises(ValueError, match="near_goal_radius"):
+        config.replace(near_goal_radius=0)
+
+
 @pytest.mark.parametrize("maps", [True, False])
 def test_obstacles_are_reused_within_a_block_and_rerandomized_after(maps: bool) -> None:
     cfg = SMALL.replace(

@@ -28,6 +28,7 @@ from g2rl.train import (
     POLICY_BEST,
     REPLAY,
     evaluate,
+    kept_policy_name,
     linear_schedule,
     load_policy,
     select_actions,
@@ -205,6 +206,21 @@ def test_checkpoint_policy_and_learning_curve(tmp_path: Path) -> None:
     assert curve["loss"].iloc[0] != curve["loss"].iloc[0]  # NaN: no update in the warm-up
     assert curve["loss"].iloc[-1] >= 0
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / CURVE_PARQUET), curve)
+
+
+def test_keep_policies_keeps_the_policy_of_every_checkpoint(tmp_path: Path) -> None:
+    train(QUICK, tmp_path / "plain", progress=False)
+    assert not list((tmp_path / "plain").glob("policy-*.pt"))
+    train(QUICK.replace(keep_policies=True), tmp_path / "kept", progress=False)
+    kept = sorted((tmp_path / "kept").glob("policy-*.pt"), key=lambda p: int(p.stem[7:]))
+    assert [p.name for p in kept] == [kept_policy_name(s) for s in (80, 160, 240, 320)]
+    steps = [torch.load(p, weights_only=True)["step"] for p in kept]
+    assert steps == [80, 160, 240, 320]
+    last = torch.load(tmp_path / "kept" / POLICY, weights_only=True)
+    _assert_same_tensors(torch.load(kept[-1], weights_only=True)["model"], last["model"])
+    first = torch.load(kept[0], weights_only=True)["model"]
+    assert any(not torch.equal(first[k], last["model"][k]) for k in first)  # not 4 copies
+    load_policy(kept[0])
 
 
 def test_greedy_evaluations_go_to_the_curve_and_keep_the_best_policy(tmp_path: Path) -> None:
