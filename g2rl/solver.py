@@ -139,6 +139,12 @@ class G2RLPolicy(Policy):
         section 2), the obstacle mostly retries, and a greedy robot sees the same frames and
         retries too; two G2RL robots do the same to each other. 0 is plain greedy execution,
         the paper's rule (docs/g2rl.md, "Executing the policy").
+    reguide : bool
+        When no remaining guidance cell is in a robot's field of view, compute its guidance
+        again with A* from where it stands (default False: the paper computes the guidance
+        once, and its training episodes end in that state, so the network has never acted
+        in it). ``stat_lost_steps`` counts the robot-steps without guidance in view,
+        ``stat_reguided`` the new guidance computed.
     """
 
     observability: ClassVar = "local"
@@ -152,6 +158,7 @@ class G2RLPolicy(Policy):
         device: str = "cpu",
         seed: int = 0,
         backoff: float = 0.5,
+        reguide: bool = False,
     ) -> None:
         if not 0.0 <= backoff < 1.0:
             raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
@@ -170,6 +177,7 @@ class G2RLPolicy(Policy):
         self.device = device
         self.seed = seed
         self.backoff = float(backoff)
+        self.reguide = bool(reguide)
         self.radius: int = self.config.radius
         self._torch = torch
 
@@ -183,6 +191,8 @@ class G2RLPolicy(Policy):
         self._last_cell = np.array(problem.starts, dtype=np.int64, copy=True)
         self._last_action = np.full(n, IDLE, dtype=np.int64)
         self.backoff_waits = 0
+        self.lost_steps = 0
+        self.reguided = 0
         self.progress = GuidanceProgress(n, grid.shape, self.config.radius)
         self.history = FrameHistory(n, self.config)
         self.stuck = np.zeros(n, dtype=bool)  # goal unreachable on the static map: idle
@@ -198,6 +208,7 @@ class G2RLPolicy(Policy):
                 paths.append(np.asarray([start], dtype=np.int64))
         self.progress.reset(np.arange(n), paths)
         self._events: dict[int, list[GuidanceEvent]] = {i: [(0, paths[i][1:])] for i in range(n)}
+        self._grid, self._dist, self._guidance_rng = grid, dist, rng
 
     def act(self, obs: Observation) -> np.ndarray:
         actions = np.full(obs.num_agents, IDLE, dtype=np.int64)
@@ -210,6 +221,10 @@ class G2RLPolicy(Policy):
         removed = self.progress.advance(obs.positions[idx], idx)
         for i, k in zip(idx[removed > 0].tolist(), removed[removed > 0].tolist(), strict=True):
             self._events[i].append((obs.t, int(k)))
+        lost = idx[~self.progress.in_view(obs.positions[idx], idx)]
+        self.lost_steps += len(lost)
+        if self.reguide and len(lost):
+            self._guide_again(lost, obs)
         self.history.push(frames_from_observation(obs, self.progress, idx), idx)
         state = self.history.state(idx)
         torch = self._torch
@@ -232,14 +247,35 @@ class G2RLPolicy(Policy):
         self._last_cell[idx] = obs.positions[idx]
         return actions
 
+    def _guide_again(self, robots: np.ndarray, obs: Observation) -> None:
+        """New A* guidance for ``robots`` from where they stand (``reguide``)."""
+        assert self._dist is not None  # robots exist, so the distance maps do
+        paths = [
+            global_guidance(
+                self._grid,
+                tuple(obs.positions[i]),
+                tuple(obs.goals[i]),
+                self._guidance_rng,
+                distance_to_goal=self._dist[i],
+            )
+            for i in robots.tolist()
+        ]
+        self.progress.reset(robots, paths)
+        for i, path in zip(robots.tolist(), paths, strict=True):
+            self._events[i].append((obs.t, path[1:]))
+        self.reguided += len(robots)
+
     def stats(self) -> dict[str, float | int | str]:
-        """The guidance of every robot, for ``mapfbench render`` (``stat_guidance``), and
-        ``backoff_waits`` (steps a rolled-back robot waited instead of acting greedily)."""
+        """The guidance of every robot, for ``mapfbench render`` (``stat_guidance``),
+        ``backoff_waits`` (steps a rolled-back robot waited instead of acting greedily),
+        ``lost_steps`` (robot-steps with no guidance in view) and ``reguided``."""
         if not hasattr(self, "_events"):
             return {}
         return {
             "guidance": encode_run_guidance(self._events),
             "backoff_waits": self.backoff_waits,
+            "lost_steps": self.lost_steps,
+            "reguided": self.reguided,
         }
 
 

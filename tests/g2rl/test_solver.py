@@ -308,3 +308,32 @@ def test_backoff_does_not_change_the_guidance(tiny_ckpt):
     a.reset(problem)
     b.reset(problem)
     assert a.stats()["guidance"] == b.stats()["guidance"]
+
+
+def _walk_away_problem() -> Problem:
+    # goal to the east, the robot is made to walk west: its guidance leaves the 5 x 5 view
+    return Problem(Grid(np.zeros((3, 14), dtype=bool)), [(1, 6)], [(1, 13)], max_steps=20, seed=1)
+
+
+def test_lost_steps_count_robot_steps_without_guidance_in_view(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0)
+    _always(policy, 2)  # Left: (1, 6) -> (1, 0), then against the west edge
+    _play(policy, _walk_away_problem(), 10)
+    # guidance (1, 7)..(1, 13) is within 2 columns of (1, 6) and (1, 5), not of (1, 4)..(1, 0)
+    assert policy.stats()["lost_steps"] == 10 - 2
+    assert policy.stats()["reguided"] == 0
+    assert policy.progress.path(0)[0].tolist() == [1, 6]  # the guidance of the start, kept
+
+
+def test_reguide_gives_a_lost_robot_new_guidance_from_where_it_stands(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0, reguide=True)
+    _always(policy, 2)
+    _play(policy, _walk_away_problem(), 4)
+    stats = policy.stats()
+    # the third step finds it at (1, 4), out of sight of (1, 7): guided again from there,
+    # and at (1, 3) the new guidance's (1, 5) is in view
+    assert stats["lost_steps"] == 1 and stats["reguided"] == 1
+    path = policy.progress.path(0)
+    assert path[0].tolist() == [1, 4] and path[-1].tolist() == [1, 13]
+    assert len(path) - 1 == 9  # a shortest path
+    assert len(guidance_at(policy._events[0], 3)) == 9  # recorded for render
