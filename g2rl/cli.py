@@ -178,7 +178,7 @@ def train(
 
 
 @main.command(context_settings=CONTEXT)
-@click.argument("source", type=click.Path(exists=True, path_type=Path))
+@click.argument("sources", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
 @click.option(
     "--out",
     required=True,
@@ -191,40 +191,61 @@ def train(
     show_default=True,
     help="Store the weights in half precision (half the size of float32).",
 )
-def export(source: Path, out: Path, half: bool) -> None:
+def export(sources: tuple[Path, ...], out: Path, half: bool) -> None:
     """Write the network of a training run (a run directory, policy.pt, policy_best.pt or
     checkpoint.pt) as a small shipped checkpoint: weights, config, versions and step.
 
+    With several SOURCES (checkpoints of one run, for example policy-200000.pt ...
+    policy-240000.pt of a run with keep_policies) the weights are their mean: a weight
+    average of successive checkpoints, whose Q-values are less noisy than any one of them
+    (docs/g2rl.md, "The sixth round"). The networks must have the same shape.
+
     \b
-    Example:
+    Examples:
       g2rl export runs/g2rl/policy_best.pt --out g2rl/checkpoints/g2rl.pt
+      g2rl export runs/g2rl/policy-{200000,210000,220000}.pt --out g2rl/checkpoints/g2rl.pt
     """
     import torch
 
     from g2rl.solver import CheckpointError, load_checkpoint
     from g2rl.train import CHECKPOINT, POLICY
 
-    path = source
-    if path.is_dir():
-        path = path / POLICY if (path / POLICY).exists() else path / CHECKPOINT
-    try:
-        model, config = load_checkpoint(str(path))
-    except CheckpointError as exc:
-        raise click.ClickException(str(exc)) from None
-    meta = torch.load(path, map_location="cpu", weights_only=path.name != CHECKPOINT)
-    weights = {k: (v.half() if half else v) for k, v in model.state_dict().items()}
+    weights: dict[str, torch.Tensor] = {}
+    steps: list[object] = []
+    first = None
+    for source in sources:
+        path = source
+        if path.is_dir():
+            path = path / POLICY if (path / POLICY).exists() else path / CHECKPOINT
+        try:
+            model, config = load_checkpoint(str(path))
+        except CheckpointError as exc:
+            raise click.ClickException(str(exc)) from None
+        meta = torch.load(path, map_location="cpu", weights_only=path.name != CHECKPOINT)
+        if first is None:
+            first = (config, meta)
+        elif model.state_dict().keys() != weights.keys() or any(
+            v.shape != weights[k].shape for k, v in model.state_dict().items()
+        ):
+            raise click.ClickException(f"{path}: another network shape than {sources[0]}")
+        for k, v in model.state_dict().items():
+            weights[k] = weights.get(k, 0) + v.double() / len(sources)
+        steps.append(meta.get("step"))
+    assert first is not None  # click requires one source
+    config, meta = first
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(
         {
-            "model": weights,
+            "model": {k: (v.half() if half else v.float()) for k, v in weights.items()},
             "config": config.to_dict(),
             "versions": meta.get("versions", {}),
-            "step": meta.get("step"),
-            "source": str(source),
+            "step": steps[0] if len(steps) == 1 else steps,
+            "source": str(sources[0]) if len(sources) == 1 else [str(s) for s in sources],
         },
         out,
     )
-    click.echo(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, step {meta.get('step')})")
+    step = steps[0] if len(steps) == 1 else "mean of " + ", ".join(map(str, steps))
+    click.echo(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, step {step})")
 
 
 @main.command(context_settings=CONTEXT)

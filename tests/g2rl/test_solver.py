@@ -253,6 +253,29 @@ def test_export_writes_a_half_precision_checkpoint_the_policy_loads(tiny_ckpt, t
     assert res.exit_code == 1 and "not found" in res.output, res.output
 
 
+def test_export_of_several_checkpoints_averages_their_weights(tmp_path):
+    from click.testing import CliRunner
+
+    from g2rl.cli import main
+
+    load_checkpoint.cache_clear()
+    a, b = _save(tmp_path / "a.pt", TINY, seed=1), _save(tmp_path / "b.pt", TINY, seed=2)
+    out = tmp_path / "mean.pt"
+    res = CliRunner().invoke(main, ["export", a, b, "--out", str(out), "--full"])
+    assert res.exit_code == 0, res.output
+    assert "mean of" in res.output, res.output
+    mean = torch.load(out, weights_only=True)
+    wa, wb = torch.load(a, weights_only=True)["model"], torch.load(b, weights_only=True)["model"]
+    for k, v in mean["model"].items():
+        assert torch.allclose(v, (wa[k] + wb[k]) / 2, atol=1e-6), k
+    assert mean["source"] == [a, b]
+    _, config = load_checkpoint(str(out))
+    assert config == TINY
+    other = _save(tmp_path / "other.pt", TINY.replace(fc_units=6))
+    res = CliRunner().invoke(main, ["export", a, other, "--out", str(tmp_path / "x.pt")])
+    assert res.exit_code == 1 and "another network shape" in res.output, res.output
+
+
 def _always(policy: G2RLPolicy, action: int) -> None:
     q = torch.zeros(5)
     q[action] = 1.0
