@@ -17,7 +17,7 @@ from g2rl.guidance import global_guidance
 from g2rl.observation import FrameHistory, frames_from_observation
 from g2rl.reward import GuidanceProgress
 from mapfbench.errors import NoPathError
-from mapfbench.grid import IDLE
+from mapfbench.grid import ACTIONS, IDLE
 from mapfbench.observation import Observation
 from mapfbench.problem import Problem
 from mapfbench.replay import GuidanceEvent, encode_run_guidance
@@ -139,6 +139,11 @@ class G2RLPolicy(Policy):
         section 2), the obstacle mostly retries, and a greedy robot sees the same frames and
         retries too; two G2RL robots do the same to each other. 0 is plain greedy execution,
         the paper's rule (docs/g2rl.md, "Executing the policy").
+    epsilon : float
+        Probability that a robot takes a uniformly random action instead of its greedy one
+        (default 0: greedy, the paper's rule; DQN evaluations often use 0.05, Mnih et al.
+        2015). A random step breaks the two-state loops a deterministic greedy policy can
+        fall into where its Q-values nearly tie (docs/g2rl.md, "The sixth round").
     reguide : bool
         When no remaining guidance cell is in a robot's field of view, compute its guidance
         again with A* from where it stands (default False: the paper computes the guidance
@@ -158,10 +163,13 @@ class G2RLPolicy(Policy):
         device: str = "cpu",
         seed: int = 0,
         backoff: float = 0.5,
+        epsilon: float = 0.0,
         reguide: bool = False,
     ) -> None:
         if not 0.0 <= backoff < 1.0:
             raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
+        if not 0.0 <= epsilon <= 1.0:
+            raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
@@ -177,6 +185,7 @@ class G2RLPolicy(Policy):
         self.device = device
         self.seed = seed
         self.backoff = float(backoff)
+        self.epsilon = float(epsilon)
         self.reguide = bool(reguide)
         self.radius: int = self.config.radius
         self._torch = torch
@@ -188,6 +197,8 @@ class G2RLPolicy(Policy):
         rng = np.random.default_rng(stream)
         # a second generator, so that backing off never changes the guidance's tie-breaking
         self._backoff_rng = np.random.default_rng([*stream, 1])
+        self._epsilon_rng = np.random.default_rng([*stream, 2])
+        self.random_actions = 0
         self._last_cell = np.array(problem.starts, dtype=np.int64, copy=True)
         self._last_action = np.full(n, IDLE, dtype=np.int64)
         self.backoff_waits = 0
@@ -232,6 +243,10 @@ class G2RLPolicy(Policy):
             x = torch.from_numpy(state).to(self.device)
             q = self.model(x)
         chosen = q.argmax(dim=1).cpu().numpy()
+        if self.epsilon > 0.0:
+            pick = np.flatnonzero(self._epsilon_rng.random(len(idx)) < self.epsilon)
+            chosen[pick] = self._epsilon_rng.integers(0, len(ACTIONS), len(pick))
+            self.random_actions += len(pick)
         if self.backoff > 0.0:
             # a robot that chose a move and is still where it was has been rolled back
             rolled = (self._last_action[idx] != IDLE) & (
@@ -268,12 +283,14 @@ class G2RLPolicy(Policy):
     def stats(self) -> dict[str, float | int | str]:
         """The guidance of every robot, for ``mapfbench render`` (``stat_guidance``),
         ``backoff_waits`` (steps a rolled-back robot waited instead of acting greedily),
-        ``lost_steps`` (robot-steps with no guidance in view) and ``reguided``."""
+        ``random_actions`` (``epsilon``), ``lost_steps`` (robot-steps with no guidance in
+        view) and ``reguided``."""
         if not hasattr(self, "_events"):
             return {}
         return {
             "guidance": encode_run_guidance(self._events),
             "backoff_waits": self.backoff_waits,
+            "random_actions": self.random_actions,
             "lost_steps": self.lost_steps,
             "reguided": self.reguided,
         }

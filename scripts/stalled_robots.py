@@ -7,7 +7,9 @@ Usage::
 For every robot of a results directory that did not reach its goal, the last ``--window``
 steps of its executed and chosen actions (``agents.parquet``) are classed as *pushing* (more
 than 30% of them chosen moves that were rolled back), *stalled* (otherwise, the robot stayed
-within 3 cells: waiting or oscillating) or *moving*. Prints the counts per solver and scenario.
+within 3 cells: waiting or oscillating) or *moving*. Prints the counts per solver and scenario,
+with how many of those robots ended within 2 cells (Manhattan) of their goal and the median
+distance they had left.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from mapfbench.grid import IDLE
 from mapfbench.metrics import decode_actions, replay_actions
 from mapfbench.report import load_results
 
-__all__ = ["classify", "main"]
+__all__ = ["classify", "distance_left", "main"]
 
 
 def classify(
@@ -42,6 +44,12 @@ def classify(
     return "stalled" if len(cells) <= 3 else "moving"
 
 
+def distance_left(start: tuple[int, int], executed: np.ndarray, goal: tuple[int, int]) -> int:
+    """Manhattan distance from where the executed actions leave the robot to its goal."""
+    row, col = replay_actions(start, executed)[-1]
+    return abs(int(row) - goal[0]) + abs(int(col) - goal[1])
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("results", nargs="+")
@@ -53,17 +61,23 @@ def main(argv: list[str] | None = None) -> None:
         collections.Counter
     )
     records: list[dict[Any, Any]] = left.to_dict("records")
+    left_over: dict[tuple[str, str], list[int]] = collections.defaultdict(list)
     for r in records:
-        kind = classify(
-            (int(r["start_row"]), int(r["start_col"])),
-            decode_actions(str(r["actions"])),
-            decode_actions(str(r["intended"])),
-            args.window,
-        )
-        counts[(str(r["solver"]), str(r["scenario"]))][kind] += 1
-        counts[(str(r["solver"]), "(all)")][kind] += 1
+        start = (int(r["start_row"]), int(r["start_col"]))
+        executed = decode_actions(str(r["actions"]))
+        kind = classify(start, executed, decode_actions(str(r["intended"])), args.window)
+        d = distance_left(start, executed, (int(r["goal_row"]), int(r["goal_col"])))
+        for key in ((str(r["solver"]), str(r["scenario"])), (str(r["solver"]), "(all)")):
+            counts[key][kind] += 1
+            left_over[key].append(d)
     rows = [
-        {"solver": s, "scenario": sc, **{k: c[k] for k in ("stalled", "pushing", "moving")}}
+        {
+            "solver": s,
+            "scenario": sc,
+            **{k: c[k] for k in ("stalled", "pushing", "moving")},
+            "within_2": sum(d <= 2 for d in left_over[(s, sc)]),
+            "median_left": float(np.median(left_over[(s, sc)])),
+        }
         for (s, sc), c in sorted(counts.items())
     ]
     print(pd.DataFrame(rows).to_string(index=False))

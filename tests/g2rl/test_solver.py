@@ -360,3 +360,21 @@ def test_reguide_gives_a_lost_robot_new_guidance_from_where_it_stands(tiny_ckpt)
     assert path[0].tolist() == [1, 4] and path[-1].tolist() == [1, 13]
     assert len(path) - 1 == 9  # a shortest path
     assert len(guidance_at(policy._events[0], 3)) == 9  # recorded for render
+
+
+def test_epsilon_takes_that_share_of_random_actions(tiny_ckpt):
+    # Right pins the robot to the east edge, far from its goal in the south-west corner
+    free = Grid(np.zeros((20, 20), dtype=bool))
+    problem = Problem(free, [(0, 19)], [(19, 0)], max_steps=400, seed=1)
+    greedy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0)
+    _always(greedy, 3)
+    assert set(_play(greedy, problem, 50)) == {3} and greedy.stats()["random_actions"] == 0
+    noisy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0, epsilon=0.5)
+    _always(noisy, 3)
+    actions = np.array(_play(noisy, problem, 400))
+    random = int(noisy.stats()["random_actions"])
+    assert 160 <= random <= 240
+    # a random action is uniform over the five, so 1/5 of them are Right anyway
+    assert (actions != 3).sum() == pytest.approx(random * 4 / 5, abs=30)
+    with pytest.raises(ValueError, match="epsilon"):
+        G2RLPolicy(checkpoint=tiny_ckpt, epsilon=1.5)

@@ -25,3 +25,9 @@ def test_rolled_back_moves_are_pushing() -> None:
 def test_a_robot_still_on_its_way_is_moving() -> None:
     acts = np.array([R] * 40, dtype=np.int8)
     assert stalled_script.classify((5, 0), acts, acts) == "moving"
+
+
+def test_distance_left_is_from_where_the_executed_actions_end() -> None:
+    acts = np.array([R, R, D, W, W], dtype=np.int8)
+    assert stalled_script.distance_left((5, 0), acts, (6, 2)) == 0
+    assert stalled_script.distance_left((5, 0), acts, (9, 9)) == 3 + 7
