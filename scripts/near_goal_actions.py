@@ -11,7 +11,9 @@ uses). For every step taken at Manhattan distance d = 1..4 from the goal it reco
 the chosen action points closer to the goal, and whether the robot got closer (a move can be
 rolled back by a dynamic obstacle). At d = 1 the goal is a neighbour: the best action is
 always the move onto it unless an obstacle is about to take that cell. Prints one row per
-policy: episodes, their success, and per d the steps and both shares.
+policy: episodes, their success, per d the steps and both shares, and at d = 1 the mean
+Q-values of the move onto the goal, of Idle and of the other three moves (their values under
+equation (1) with gamma 0.8 and no obstacle in the way: 0.09, 0.062 and 0.040).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import torch
 
 from g2rl.env import TrainingEnv
 from g2rl.solver import load_checkpoint
-from mapfbench.grid import MOVES
+from mapfbench.grid import IDLE, MOVES
 
 __all__ = ["main", "near_goal_actions"]
 
@@ -41,11 +43,17 @@ def near_goal_actions(model: torch.nn.Module, env: TrainingEnv, steps: int) -> d
     chose = {d: [0, 0] for d in DISTANCES}  # d -> [steps, chosen move points closer]
     got = {d: 0 for d in DISTANCES}  # d -> steps that ended closer (or at the goal)
     ends: list[bool] = []
+    q_beside: list[np.ndarray] = []  # at d = 1: Q of (move onto the goal, idle, other moves)
     for _ in range(steps):
         with torch.inference_mode():
-            actions = model(torch.from_numpy(state)).argmax(dim=1).numpy()
+            q = model(torch.from_numpy(state)).numpy()
+        actions = q.argmax(axis=1)
         before = np.abs(env.positions - env.goals).sum(axis=1)
         aim = np.abs(env.positions + MOVES[actions] - env.goals).sum(axis=1)
+        for i in np.flatnonzero(before == 1).tolist():
+            onto = np.abs(env.positions[i] + MOVES[:IDLE] - env.goals[i]).sum(axis=1) == 0
+            moves = q[i, :IDLE]
+            q_beside.append(np.array([moves[onto][0], q[i, IDLE], moves[~onto].mean()]))
         out = env.step(actions)
         after = np.abs(env.positions - env.goals).sum(axis=1)  # a new episode where done
         for i, d in enumerate(before.tolist()):
@@ -61,6 +69,8 @@ def near_goal_actions(model: torch.nn.Module, env: TrainingEnv, steps: int) -> d
         row[f"d{d}_steps"] = n
         row[f"d{d}_chose_closer"] = aimed / n if n else float("nan")
         row[f"d{d}_got_closer"] = got[d] / n if n else float("nan")
+    mean_q = np.mean(q_beside, axis=0) if q_beside else np.full(3, np.nan)
+    row["d1_q_goal"], row["d1_q_idle"], row["d1_q_other"] = (float(v) for v in mean_q)
     return row
 
 

@@ -48,6 +48,8 @@ def test_following_the_guidance_on_a_free_map_always_gets_closer() -> None:
     for d in (1, 2, 3):
         assert row[f"d{d}_steps"] > 10
         assert row[f"d{d}_chose_closer"] == row[f"d{d}_got_closer"] == 1.0
+    # the stand-in's Q: 1 for the move onto the guidance (the goal, at d = 1), else 0
+    assert (row["d1_q_goal"], row["d1_q_idle"], row["d1_q_other"]) == (1.0, 0.0, 0.0)
 
 
 def test_a_policy_that_waits_never_gets_closer() -> None:
