@@ -222,14 +222,16 @@ def export(sources: tuple[Path, ...], out: Path, half: bool) -> None:
         except CheckpointError as exc:
             raise click.ClickException(str(exc)) from None
         meta = torch.load(path, map_location="cpu", weights_only=path.name != CHECKPOINT)
+        state = model.state_dict()
         if first is None:
             first = (config, meta)
-        elif model.state_dict().keys() != weights.keys() or any(
-            v.shape != weights[k].shape for k, v in model.state_dict().items()
+            weights = {k: torch.zeros_like(v, dtype=torch.float64) for k, v in state.items()}
+        elif state.keys() != weights.keys() or any(
+            v.shape != weights[k].shape for k, v in state.items()
         ):
             raise click.ClickException(f"{path}: another network shape than {sources[0]}")
-        for k, v in model.state_dict().items():
-            weights[k] = weights.get(k, 0) + v.double() / len(sources)
+        for k, v in state.items():
+            weights[k] += v.double() / len(sources)
         steps.append(meta.get("step"))
     assert first is not None  # click requires one source
     config, meta = first

@@ -148,12 +148,14 @@ def frames_from_observation(
     observation: Observation,
     progress: GuidanceProgress,
     agents: np.ndarray | None = None,
+    guidance: np.ndarray | None = None,
 ) -> np.ndarray:
     """Frames of several robots of one world, from a mapfbench :class:`Observation`.
 
     For the multi-robot solver: robot ``a`` is agent ``a`` of the observation and row
     ``a`` of ``progress``; the other agents and the dynamic obstacles are dynamic
-    obstacles to it. The field of view is ``2 * progress.radius + 1``.
+    obstacles to it. The field of view is ``2 * progress.radius + 1``. ``guidance``, the
+    robots' ``progress.window`` where the caller has it already, saves computing it again.
 
     Returns
     -------
@@ -165,7 +167,8 @@ def frames_from_observation(
         else np.asarray(agents, dtype=np.int64).reshape(-1)
     )
     windows = observation.windows(idx, progress.radius)
-    guidance = progress.window(observation.positions[idx], idx)
+    if guidance is None:
+        guidance = progress.window(observation.positions[idx], idx)
     return encode_frames(windows, idx, guidance)
 
 

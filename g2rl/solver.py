@@ -232,11 +232,13 @@ class G2RLPolicy(Policy):
         removed = self.progress.advance(obs.positions[idx], idx)
         for i, k in zip(idx[removed > 0].tolist(), removed[removed > 0].tolist(), strict=True):
             self._events[i].append((obs.t, int(k)))
-        lost = idx[~self.progress.in_view(obs.positions[idx], idx)]
+        guide = self.progress.window(obs.positions[idx], idx)
+        lost = np.flatnonzero(~guide.any(axis=(1, 2)))  # rows of idx with no guidance in view
         self.lost_steps += len(lost)
         if self.reguide and len(lost):
-            self._guide_again(lost, obs)
-        self.history.push(frames_from_observation(obs, self.progress, idx), idx)
+            self._guide_again(idx[lost], obs)
+            guide[lost] = self.progress.window(obs.positions[idx[lost]], idx[lost])
+        self.history.push(frames_from_observation(obs, self.progress, idx, guide), idx)
         state = self.history.state(idx)
         torch = self._torch
         with torch.inference_mode():

@@ -8,6 +8,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch: no busy-wai
 
 import copy
 import platform
+import shutil
 import sys
 import time
 from collections import deque
@@ -291,10 +292,8 @@ def train(
         replay.save(out_dir / REPLAY)  # first: the checkpoint names the replay it matches
         common = {"config": config.to_dict(), "versions": versions(), "step": step}
         _atomic_torch_save({"model": online.state_dict(), **common}, out_dir / POLICY)
-        if config.keep_policies:
-            _atomic_torch_save(
-                {"model": online.state_dict(), **common}, out_dir / kept_policy_name(step)
-            )
+        if config.keep_policies:  # a copy of the file just written, not a second save
+            shutil.copyfile(out_dir / POLICY, out_dir / kept_policy_name(step))
         _atomic_torch_save(
             {
                 **common,
