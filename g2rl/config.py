@@ -94,6 +94,13 @@ class G2RLConfig:
     look valuable; in our small learning test this option changed nothing (docs/g2rl.md,
     "Learner and training")."""
 
+    augment_symmetry: bool = False
+    """Turn each sampled transition by one of the grid's 8 symmetries (rotations and
+    reflections, states and action together, ``g2rl.symmetry``) before the update. Not in the
+    paper: data augmentation, eight views of every stored transition for the same
+    environment steps (docs/g2rl.md, "The seventh round"). Off: runs are bit-identical to
+    runs without the option."""
+
     init_from: str = ""
     """A policy file (``policy.pt``, a shipped checkpoint) whose weights start the online and
     target networks; "" starts from random weights. With it the warm-up follows the epsilon

@@ -26,6 +26,7 @@ from g2rl.ddqn import ddqn_update
 from g2rl.network import G2RLNet, count_parameters
 from g2rl.nstep import NStepBuffer
 from g2rl.replay import PrioritizedReplay
+from g2rl.symmetry import augment_batch
 
 __all__ = [
     "CHECKPOINT",
@@ -373,6 +374,8 @@ def train(
             while credit >= config.train_every:
                 credit -= config.train_every
                 batch = replay.sample(config.batch_size, beta, rng)
+                if config.augment_symmetry:
+                    batch = augment_batch(batch, rng)
                 stats = ddqn_update(
                     online, target, optimizer, batch, config.gamma, config.max_grad_norm
                 )

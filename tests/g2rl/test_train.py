@@ -138,6 +138,20 @@ def test_learner_reaches_the_goal_where_a_random_policy_does_not(tmp_path: Path)
     assert curve["success_rate"].iloc[-1] > curve["success_rate"].iloc[0]
 
 
+def test_learner_with_symmetry_augmentation_reaches_the_goal(tmp_path: Path) -> None:
+    config = SMALL.replace(augment_symmetry=True)
+    train(config, tmp_path, progress=False)
+    model, _ = load_policy(tmp_path)
+    learned = evaluate(model, config, seed=HELD_OUT_SEED, episodes=200)
+    print(f"held-out success with augmentation: {learned['success_rate']}")
+    assert learned["success_rate"] >= 0.9
+    plain = tmp_path / "plain"
+    train(QUICK, plain, progress=False)
+    train(QUICK.replace(augment_symmetry=True), tmp_path / "turned", progress=False)
+    a, b = _checkpoint(plain)["model"], _checkpoint(tmp_path / "turned")["model"]
+    assert any(not torch.equal(a[k], b[k]) for k in a)  # the option does change the updates
+
+
 # -- checkpoints and resume ------------------------------------------------------------------
 def _checkpoint(path: Path) -> dict[str, Any]:
     return torch.load(path / CHECKPOINT, weights_only=False)
