@@ -146,10 +146,11 @@ class G2RLPolicy(Policy):
         fall into where its Q-values nearly tie (docs/g2rl.md, "The sixth round").
     reguide : bool
         When no remaining guidance cell is in a robot's field of view, compute its guidance
-        again with A* from where it stands (default False: the paper computes the guidance
-        once, and its training episodes end in that state, so the network has never acted
-        in it). ``stat_lost_steps`` counts the robot-steps without guidance in view,
-        ``stat_reguided`` the new guidance computed.
+        again with A* from where it stands (default True, a departure: the paper computes
+        the guidance once and says nothing of a robot that loses it; its training episodes
+        end in that state, so the network has never acted in it; docs/g2rl.md, "The seventh
+        round"). False is the paper's rule. ``stat_lost_steps`` counts the robot-steps
+        without guidance in view, ``stat_reguided`` the new guidance computed.
     """
 
     observability: ClassVar = "local"
@@ -164,7 +165,7 @@ class G2RLPolicy(Policy):
         seed: int = 0,
         backoff: float = 0.5,
         epsilon: float = 0.0,
-        reguide: bool = False,
+        reguide: bool = True,
     ) -> None:
         if not 0.0 <= backoff < 1.0:
             raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")

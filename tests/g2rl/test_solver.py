@@ -339,7 +339,7 @@ def _walk_away_problem() -> Problem:
 
 
 def test_lost_steps_count_robot_steps_without_guidance_in_view(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0, reguide=False)
     _always(policy, 2)  # Left: (1, 6) -> (1, 0), then against the west edge
     _play(policy, _walk_away_problem(), 10)
     # guidance (1, 7)..(1, 13) is within 2 columns of (1, 6) and (1, 5), not of (1, 4)..(1, 0)
