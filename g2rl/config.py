@@ -100,6 +100,10 @@ class G2RLConfig:
     paper: data augmentation, eight views of every stored transition for the same
     environment steps (docs/g2rl.md, "The seventh round"). Off: runs are bit-identical to
     runs without the option."""
+    augment_transpose: bool = True
+    """With ``augment_symmetry``, draw all 8 symmetries; False draws only the 4 reflections,
+    which keep the orientation of the regular map's shelves (docs/g2rl.md, "The seventh
+    round")."""
 
     init_from: str = ""
     """A policy file (``policy.pt``, a shipped checkpoint) whose weights start the online and

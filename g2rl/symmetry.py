@@ -60,15 +60,24 @@ def transform_actions(actions: np.ndarray, code: int) -> np.ndarray:
     return _ACTION_TABLES[code][np.asarray(actions, dtype=np.int64)]
 
 
-def augment_batch(batch: ReplayBatch, rng: np.random.Generator) -> ReplayBatch:
+def augment_batch(
+    batch: ReplayBatch, rng: np.random.Generator, transpose: bool = True
+) -> ReplayBatch:
     """The batch with each transition turned by its own uniformly drawn symmetry.
+
+    With ``transpose`` False only the four reflections (codes 0, 2, 4, 6: none swaps rows
+    and columns) are drawn, so a map whose obstacles lie one way (the warehouse's shelves)
+    keeps that orientation.
 
     S, S' and the action turn together; rewards, terminal flags, horizons, weights and the
     replay slots stay, so the new TD errors still update the slots' priorities. The world is
     the same under these symmetries (moves, collisions and equation (1) do not prefer a
     direction), so a turned transition is as likely a transition as the stored one.
     """
-    codes = rng.integers(0, N_SYMMETRIES, size=len(batch.action))
+    if transpose:
+        codes = rng.integers(0, N_SYMMETRIES, size=len(batch.action))
+    else:
+        codes = 2 * rng.integers(0, N_SYMMETRIES // 2, size=len(batch.action))
     state = np.empty_like(batch.state)
     next_state = np.empty_like(batch.next_state)
     action = np.empty_like(batch.action)

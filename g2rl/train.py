@@ -375,7 +375,7 @@ def train(
                 credit -= config.train_every
                 batch = replay.sample(config.batch_size, beta, rng)
                 if config.augment_symmetry:
-                    batch = augment_batch(batch, rng)
+                    batch = augment_batch(batch, rng, config.augment_transpose)
                 stats = ddqn_update(
                     online, target, optimizer, batch, config.gamma, config.max_grad_norm
                 )

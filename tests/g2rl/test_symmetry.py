@@ -85,3 +85,24 @@ def test_augment_batch_turns_both_states_and_the_action_of_each_transition() -> 
         turned += int(out.action[i] != a)
     assert turned > 0  # not all drawn as the identity
     np.testing.assert_array_equal(batch.state, state)  # the sampled batch is left as it was
+
+
+def test_without_transposes_only_the_four_reflections_are_drawn() -> None:
+    # a vertical move stays vertical under reflections: the marked cell keeps its column
+    actions = np.zeros(64, dtype=np.int64)  # all Up
+    state = np.concatenate([_marked(0, 2)] * 64)
+    batch = ReplayBatch(
+        idx=np.arange(64, dtype=np.int64),
+        state=state,
+        action=actions,
+        reward=np.zeros(64, dtype=np.float32),
+        next_state=state.copy(),
+        terminal=np.zeros(64, dtype=bool),
+        horizon=np.ones(64, dtype=np.int64),
+        weight=np.ones(64, dtype=np.float32),
+    )
+    out = augment_batch(batch, np.random.default_rng(0), transpose=False)
+    assert set(out.action.tolist()) == {0, 1}  # Up or Down, never Left or Right
+    assert (out.state[:, 0, :, CENTRE, 3] > 0).any(axis=1).all()
+    turned = augment_batch(batch, np.random.default_rng(0))
+    assert {2, 3} & set(turned.action.tolist())  # with transposes, some turn sideways
