@@ -17,7 +17,7 @@ from g2rl.guidance import global_guidance
 from g2rl.observation import FrameHistory, frames_from_observation
 from g2rl.reward import GuidanceProgress
 from mapfbench.errors import NoPathError
-from mapfbench.grid import ACTIONS, IDLE
+from mapfbench.grid import ACTIONS, IDLE, MOVES
 from mapfbench.observation import Observation
 from mapfbench.problem import Problem
 from mapfbench.replay import GuidanceEvent, encode_run_guidance
@@ -151,6 +151,20 @@ class G2RLPolicy(Policy):
         end in that state, so the network has never acted in it; docs/g2rl.md, "The seventh
         round"). False is the paper's rule. ``stat_lost_steps`` counts the robot-steps
         without guidance in view, ``stat_reguided`` the new guidance computed.
+    loop_escape : float
+        Probability that a robot caught in a loop takes its best action that does not
+        re-enter a cell it was in during its last ``loop_memory`` steps (Idle allowed)
+        instead of its greedy move (default 0.5, a departure; 0 is the paper's rule). A
+        robot is caught when it stands on a cell it had left within that memory and its
+        greedy move enters one of those cells again: ``lrlr``, ``udud`` or round a 2x2
+        square. Two robots meeting head-on in a two-wide aisle see mirror images of one
+        situation, and a deterministic greedy policy steps both aside into the same lane
+        and back for ever; no move is rolled back, so ``backoff`` never fires. A random
+        escape breaks the symmetry, as backing off does for collisions (docs/g2rl.md, "The
+        eighth round"). ``stat_loop_escapes`` counts the escapes.
+    loop_memory : int
+        Cells a robot remembers for ``loop_escape`` (default 4: a two-cell loop is caught
+        at its third move, a four-cell one at its fifth).
     """
 
     observability: ClassVar = "local"
@@ -166,11 +180,17 @@ class G2RLPolicy(Policy):
         backoff: float = 0.5,
         epsilon: float = 0.0,
         reguide: bool = True,
+        loop_escape: float = 0.5,
+        loop_memory: int = 4,
     ) -> None:
         if not 0.0 <= backoff < 1.0:
             raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
         if not 0.0 <= epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
+        if not 0.0 <= loop_escape <= 1.0:
+            raise ValueError(f"loop_escape must be in [0, 1], got {loop_escape!r}")
+        if loop_memory < 2:
+            raise ValueError(f"loop_memory must be >= 2, got {loop_memory}")
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
@@ -188,6 +208,8 @@ class G2RLPolicy(Policy):
         self.backoff = float(backoff)
         self.epsilon = float(epsilon)
         self.reguide = bool(reguide)
+        self.loop_escape = float(loop_escape)
+        self.loop_memory = int(loop_memory)
         self.radius: int = self.config.radius
         self._torch = torch
 
@@ -199,6 +221,11 @@ class G2RLPolicy(Policy):
         # a second generator, so that backing off never changes the guidance's tie-breaking
         self._backoff_rng = np.random.default_rng([*stream, 1])
         self._epsilon_rng = np.random.default_rng([*stream, 2])
+        self._loop_rng = np.random.default_rng([*stream, 3])
+        # each robot's previous cells, most recent first (its start until it has a history)
+        starts = np.asarray(problem.starts, dtype=np.int64)
+        self._trail = np.repeat(starts[:, None, :], self.loop_memory, axis=1)
+        self.loop_escapes = 0
         self.random_actions = 0
         self._last_cell = np.array(problem.starts, dtype=np.int64, copy=True)
         self._last_action = np.full(n, IDLE, dtype=np.int64)
@@ -260,10 +287,35 @@ class G2RLPolicy(Policy):
                 wait = who[self._backoff_rng.random(len(who)) < self.backoff]
                 chosen[wait] = IDLE
                 self.backoff_waits += len(wait)
+        if self.loop_escape > 0.0:
+            self._escape_loops(idx, obs.positions[idx], q.cpu().numpy(), chosen)
         actions[idx] = chosen
         self._last_action[idx] = chosen
         self._last_cell[idx] = obs.positions[idx]
+        self._trail[idx, 1:] = self._trail[idx, :-1]
+        self._trail[idx, 0] = obs.positions[idx]
         return actions
+
+    def _escape_loops(
+        self, idx: np.ndarray, here: np.ndarray, q: np.ndarray, chosen: np.ndarray
+    ) -> None:
+        """Turn some greedy moves of robots caught in a loop (``loop_escape``), in place."""
+        trail = self._trail[idx]  # (m, memory, 2)
+        same = (trail == here[:, None]).all(axis=2)
+        # cells it left and came back to: a match after the run of steps spent where it is
+        stayed = np.cumprod(same, axis=1).astype(bool)
+        back = (same & ~stayed).any(axis=1)
+        targets = here[:, None, :] + MOVES[None, :IDLE]  # (m, 4, 2): the four moves
+        seen = (targets[:, :, None, :] == trail[:, None, :, :]).all(axis=3).any(axis=2)
+        moving = chosen != IDLE
+        caught = np.flatnonzero(back & moving & seen[np.arange(len(idx)), np.minimum(chosen, 3)])
+        if not len(caught):
+            return
+        escape = caught[self._loop_rng.random(len(caught)) < self.loop_escape]
+        values = q[escape].copy()
+        values[:, :IDLE][seen[escape]] = -np.inf
+        chosen[escape] = values.argmax(axis=1)
+        self.loop_escapes += len(escape)
 
     def _guide_again(self, robots: np.ndarray, obs: Observation) -> None:
         """New A* guidance for ``robots`` from where they stand (``reguide``)."""
@@ -287,7 +339,7 @@ class G2RLPolicy(Policy):
         """The guidance of every robot, for ``mapfbench render`` (``stat_guidance``),
         ``backoff_waits`` (steps a rolled-back robot waited instead of acting greedily),
         ``random_actions`` (``epsilon``), ``lost_steps`` (robot-steps with no guidance in
-        view) and ``reguided``."""
+        view), ``reguided`` and ``loop_escapes``."""
         if not hasattr(self, "_events"):
             return {}
         return {
@@ -296,6 +348,7 @@ class G2RLPolicy(Policy):
             "random_actions": self.random_actions,
             "lost_steps": self.lost_steps,
             "reguided": self.reguided,
+            "loop_escapes": self.loop_escapes,
         }
 
 

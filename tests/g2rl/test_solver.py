@@ -378,3 +378,68 @@ def test_epsilon_takes_that_share_of_random_actions(tiny_ckpt):
     assert (actions != 3).sum() == pytest.approx(random * 4 / 5, abs=30)
     with pytest.raises(ValueError, match="epsilon"):
         G2RLPolicy(checkpoint=tiny_ckpt, epsilon=1.5)
+
+
+def _alternate(policy: G2RLPolicy) -> None:
+    # Left first, Right second on alternate steps, then Down, Up, Idle: an lrlr loop when greedy
+    order = [torch.tensor([0.2, 0.3, 1.0, 0.5, 0.1]), torch.tensor([0.2, 0.3, 0.5, 1.0, 0.1])]
+    calls = itertools.count()
+    policy.model.forward = lambda x: order[next(calls) % 2].repeat(len(x), 1)  # type: ignore[method-assign]
+
+
+def _open_problem() -> Problem:
+    return Problem(Grid(np.zeros((7, 7), dtype=bool)), [(3, 3)], [(6, 6)], max_steps=40, seed=1)
+
+
+def test_loop_escape_zero_keeps_the_greedy_loop(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=0.0)
+    _alternate(policy)
+    assert _play(policy, _open_problem(), 12) == [2, 3] * 6
+    assert policy.stats()["loop_escapes"] == 0
+
+
+def test_loop_escape_leaves_one_step_aside_and_back_alone(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.0)
+    _alternate(policy)
+    actions = _play(policy, _open_problem(), 3)
+    # (3,3) -> (3,2) -> back to (3,3) is not a loop yet; the third move, Left into (3,2)
+    # again, is: the best move into a cell outside the memory is Right, to (3,4)
+    assert actions == [2, 3, 3]
+    assert policy.stats()["loop_escapes"] == 1
+
+
+def test_loop_escape_never_reenters_remembered_cells(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.0, loop_memory=4)
+    _alternate(policy)
+    problem = _open_problem()
+    policy.reset(problem)
+    sim = Simulator(problem)
+    cells = [(3, 3)]
+    for _ in range(8):
+        escapes = policy.loop_escapes
+        a = policy.act(sim.observe("local", policy.radius))
+        sim.step(a)
+        cells.append(tuple(int(v) for v in sim.positions[0]))
+        if policy.loop_escapes > escapes:  # an escaping move enters no cell of the last 4
+            assert cells[-1] not in cells[-6:-1] or a[0] == 4
+    assert len(set(cells)) > 2 and policy.loop_escapes >= 2
+
+
+def test_loop_escape_takes_that_share_of_caught_moves(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=0.5, backoff=0.0)
+    order = [torch.tensor([0.0, 0.0, 1.0, 0.5, 0.9]), torch.tensor([0.0, 0.0, 0.5, 1.0, 0.9])]
+    calls = itertools.count()
+    policy.model.forward = lambda x: order[next(calls) % 2].repeat(len(x), 1)  # type: ignore[method-assign]
+    problem = Problem(Grid(np.zeros((3, 3), dtype=bool)), [(1, 1)], [(2, 2)], max_steps=400)
+    actions = _play(policy, problem, 400)
+    escapes = int(policy.stats()["loop_escapes"])
+    # an escape here is Idle (ranked above Down and Up), never a move into a remembered cell
+    assert escapes == actions.count(4)
+    assert 50 <= escapes <= 200
+
+
+def test_bad_loop_parameters_fail_fast(tiny_ckpt):
+    with pytest.raises(ValueError, match="loop_escape"):
+        G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.5)
+    with pytest.raises(ValueError, match="loop_memory"):
+        G2RLPolicy(checkpoint=tiny_ckpt, loop_memory=1)
