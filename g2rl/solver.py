@@ -153,18 +153,18 @@ class G2RLPolicy(Policy):
         without guidance in view, ``stat_reguided`` the new guidance computed.
     loop_escape : float
         Probability that a robot caught in a loop takes its best action that does not
-        re-enter a cell it was in during its last ``loop_memory`` steps (Idle allowed)
-        instead of its greedy move (default 0.5, a departure; 0 is the paper's rule). A
-        robot is caught when it stands on a cell it had left within that memory and its
-        greedy move enters one of those cells again: ``lrlr``, ``udud`` or round a 2x2
-        square. Two robots meeting head-on in a two-wide aisle see mirror images of one
-        situation, and a deterministic greedy policy steps both aside into the same lane
-        and back for ever; no move is rolled back, so ``backoff`` never fires. A random
-        escape breaks the symmetry, as backing off does for collisions (docs/g2rl.md, "The
-        eighth round"). ``stat_loop_escapes`` counts the escapes.
+        re-enter one of the last ``loop_memory`` cells it stood on (Idle allowed) instead
+        of its greedy move (default 0.5, a departure; 0 is the paper's rule). A robot is
+        caught when it stands on one of those cells again and its greedy move enters one of
+        them: ``lrlr`` (waits in between or not) or a walk round a 2x2 square. Two robots
+        meeting head-on in a two-wide aisle see mirror images of one situation, and a
+        deterministic greedy policy steps both aside into the same lane and back for ever;
+        no move is rolled back, so ``backoff`` never fires. A random escape breaks the
+        symmetry, as backing off does for collisions (docs/g2rl.md, "The eighth round").
+        ``stat_loop_escapes`` counts the escapes.
     loop_memory : int
-        Cells a robot remembers for ``loop_escape`` (default 4: a two-cell loop is caught
-        at its third move, a four-cell one at its fifth).
+        Cells a robot remembers for ``loop_escape``, counted in moves, not steps (default
+        4: a two-cell loop is caught at its third move, a four-cell one at its fifth).
     """
 
     observability: ClassVar = "local"
@@ -222,7 +222,8 @@ class G2RLPolicy(Policy):
         self._backoff_rng = np.random.default_rng([*stream, 1])
         self._epsilon_rng = np.random.default_rng([*stream, 2])
         self._loop_rng = np.random.default_rng([*stream, 3])
-        # each robot's previous cells, most recent first (its start until it has a history)
+        # the last cells each robot stood on, one entry per move, most recent first; the
+        # start fills it until the robot has moved
         starts = np.asarray(problem.starts, dtype=np.int64)
         self._trail = np.repeat(starts[:, None, :], self.loop_memory, axis=1)
         self.loop_escapes = 0
@@ -292,8 +293,10 @@ class G2RLPolicy(Policy):
         actions[idx] = chosen
         self._last_action[idx] = chosen
         self._last_cell[idx] = obs.positions[idx]
-        self._trail[idx, 1:] = self._trail[idx, :-1]
-        self._trail[idx, 0] = obs.positions[idx]
+        # a wait or a rolled-back move adds nothing: the trail remembers moves, not steps
+        moved = idx[(obs.positions[idx] != self._trail[idx, 0]).any(axis=1)]
+        self._trail[moved, 1:] = self._trail[moved, :-1]
+        self._trail[moved, 0] = obs.positions[moved]
         return actions
 
     def _escape_loops(
@@ -302,7 +305,7 @@ class G2RLPolicy(Policy):
         """Turn some greedy moves of robots caught in a loop (``loop_escape``), in place."""
         trail = self._trail[idx]  # (m, memory, 2)
         same = (trail == here[:, None]).all(axis=2)
-        # cells it left and came back to: a match after the run of steps spent where it is
+        # back on a cell it left (the start stays in the trail until the robot has moved)
         stayed = np.cumprod(same, axis=1).astype(bool)
         back = (same & ~stayed).any(axis=1)
         targets = here[:, None, :] + MOVES[None, :IDLE]  # (m, 4, 2): the four moves

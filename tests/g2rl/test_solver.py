@@ -382,9 +382,14 @@ def test_epsilon_takes_that_share_of_random_actions(tiny_ckpt):
 
 def _alternate(policy: G2RLPolicy) -> None:
     # Left first, Right second on alternate steps, then Down, Up, Idle: an lrlr loop when greedy
-    order = [torch.tensor([0.2, 0.3, 1.0, 0.5, 0.1]), torch.tensor([0.2, 0.3, 0.5, 1.0, 0.1])]
+    _cycle(
+        policy, [torch.tensor([0.2, 0.3, 1.0, 0.5, 0.1]), torch.tensor([0.2, 0.3, 0.5, 1.0, 0.1])]
+    )
+
+
+def _cycle(policy: G2RLPolicy, order: list[torch.Tensor]) -> None:
     calls = itertools.count()
-    policy.model.forward = lambda x: order[next(calls) % 2].repeat(len(x), 1)  # type: ignore[method-assign]
+    policy.model.forward = lambda x: order[next(calls) % len(order)].repeat(len(x), 1)  # type: ignore[method-assign]
 
 
 def _open_problem() -> Problem:
@@ -408,6 +413,19 @@ def test_loop_escape_leaves_one_step_aside_and_back_alone(tiny_ckpt):
     assert policy.stats()["loop_escapes"] == 1
 
 
+def test_loop_memory_counts_moves_not_waits(tiny_ckpt):
+    # Left, three waits, Right, three waits, Left: a two-cell loop at a slower pace
+    left, right, wait = ([0.2, 0.3, 1.0, 0.5, 0.1], [0.2, 0.3, 0.5, 1.0, 0.1], [0, 0, 0, 0, 1.0])
+    order = [torch.tensor(v) for v in (left, wait, wait, wait, right, wait, wait, wait)]
+    for escape, expected in ((0.0, 2), (1.0, 3)):
+        policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=escape, loop_memory=4)
+        _cycle(policy, order)
+        actions = _play(policy, _open_problem(), 9)
+        assert actions[:8] == [2, 4, 4, 4, 3, 4, 4, 4]
+        assert actions[8] == expected  # Left into (3, 2) again is caught, eight steps on
+        assert policy.stats()["loop_escapes"] == int(escape)
+
+
 def test_loop_escape_never_reenters_remembered_cells(tiny_ckpt):
     policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.0, loop_memory=4)
     _alternate(policy)
@@ -427,9 +445,9 @@ def test_loop_escape_never_reenters_remembered_cells(tiny_ckpt):
 
 def test_loop_escape_takes_that_share_of_caught_moves(tiny_ckpt):
     policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=0.5, backoff=0.0)
-    order = [torch.tensor([0.0, 0.0, 1.0, 0.5, 0.9]), torch.tensor([0.0, 0.0, 0.5, 1.0, 0.9])]
-    calls = itertools.count()
-    policy.model.forward = lambda x: order[next(calls) % 2].repeat(len(x), 1)  # type: ignore[method-assign]
+    _cycle(
+        policy, [torch.tensor([0.0, 0.0, 1.0, 0.5, 0.9]), torch.tensor([0.0, 0.0, 0.5, 1.0, 0.9])]
+    )
     problem = Problem(Grid(np.zeros((3, 3), dtype=bool)), [(1, 1)], [(2, 2)], max_steps=400)
     actions = _play(policy, problem, 400)
     escapes = int(policy.stats()["loop_escapes"])
