@@ -279,7 +279,12 @@ def test_export_of_several_checkpoints_averages_their_weights(tmp_path):
 def _always(policy: G2RLPolicy, action: int) -> None:
     q = torch.zeros(5)
     q[action] = 1.0
-    policy.model.forward = lambda x: q.repeat(len(x), 1)  # type: ignore[method-assign]
+    _cycle(policy, [q])
+
+
+def _cycle(policy: G2RLPolicy, order: list[torch.Tensor]) -> None:
+    calls = itertools.count()
+    policy.model.forward = lambda x: order[next(calls) % len(order)].repeat(len(x), 1)  # type: ignore[method-assign]
 
 
 def _play(policy: G2RLPolicy, problem: Problem, steps: int) -> list[int]:
@@ -385,11 +390,6 @@ def _alternate(policy: G2RLPolicy) -> None:
     _cycle(
         policy, [torch.tensor([0.2, 0.3, 1.0, 0.5, 0.1]), torch.tensor([0.2, 0.3, 0.5, 1.0, 0.1])]
     )
-
-
-def _cycle(policy: G2RLPolicy, order: list[torch.Tensor]) -> None:
-    calls = itertools.count()
-    policy.model.forward = lambda x: order[next(calls) % len(order)].repeat(len(x), 1)  # type: ignore[method-assign]
 
 
 def _open_problem() -> Problem:
