@@ -21,6 +21,7 @@ from mapfbench.grid import ACTIONS, IDLE, MOVES
 from mapfbench.observation import Observation
 from mapfbench.problem import Problem
 from mapfbench.replay import GuidanceEvent, encode_run_guidance
+from mapfbench.search import astar
 from mapfbench.solvers import Policy
 
 if TYPE_CHECKING:
@@ -165,6 +166,14 @@ class G2RLPolicy(Policy):
     loop_memory : int
         Cells a robot remembers for ``loop_escape``, counted in moves, not steps (default
         4: a two-cell loop is caught at its third move, a four-cell one at its fifth).
+    stall_reguide : int
+        Steps without collecting a guidance cell after which a robot gets new guidance:
+        a shortest path from where it stands that avoids the cells where it sees dynamic
+        obstacles and other robots now (the static shortest path when they leave none);
+        default 7, 0 never (the paper's rule). A departure: the paper's guidance is fixed,
+        and a robot behind a queue of obstacles, or in a pocket beside guidance it cannot
+        reach, waits there (docs/g2rl.md, "The ninth round"). ``stat_stall_reguided``
+        counts the new guidance.
     """
 
     observability: ClassVar = "local"
@@ -182,6 +191,7 @@ class G2RLPolicy(Policy):
         reguide: bool = True,
         loop_escape: float = 0.5,
         loop_memory: int = 4,
+        stall_reguide: int = 7,
     ) -> None:
         if not 0.0 <= backoff < 1.0:
             raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
@@ -191,6 +201,8 @@ class G2RLPolicy(Policy):
             raise ValueError(f"loop_escape must be in [0, 1], got {loop_escape!r}")
         if loop_memory < 2:
             raise ValueError(f"loop_memory must be >= 2, got {loop_memory}")
+        if stall_reguide < 0:
+            raise ValueError(f"stall_reguide must be >= 0, got {stall_reguide}")
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
@@ -210,6 +222,7 @@ class G2RLPolicy(Policy):
         self.reguide = bool(reguide)
         self.loop_escape = float(loop_escape)
         self.loop_memory = int(loop_memory)
+        self.stall_reguide = int(stall_reguide)
         self.radius: int = self.config.radius
         self._torch = torch
 
@@ -233,6 +246,8 @@ class G2RLPolicy(Policy):
         self.backoff_waits = 0
         self.lost_steps = 0
         self.reguided = 0
+        self.stall_reguided = 0
+        self._progress_t = np.zeros(n, dtype=np.int64)  # last step with guidance collected
         self.progress = GuidanceProgress(n, grid.shape, self.config.radius)
         self.history = FrameHistory(n, self.config)
         self.stuck = np.zeros(n, dtype=bool)  # goal unreachable on the static map: idle
@@ -261,12 +276,20 @@ class G2RLPolicy(Policy):
         removed = self.progress.advance(obs.positions[idx], idx)
         for i, k in zip(idx[removed > 0].tolist(), removed[removed > 0].tolist(), strict=True):
             self._events[i].append((obs.t, int(k)))
+        self._progress_t[idx[removed > 0]] = obs.t
         guide = self.progress.window(obs.positions[idx], idx)
         lost = np.flatnonzero(~guide.any(axis=(1, 2)))  # rows of idx with no guidance in view
         self.lost_steps += len(lost)
         if self.reguide and len(lost):
             self._guide_again(idx[lost], obs)
             guide[lost] = self.progress.window(obs.positions[idx[lost]], idx[lost])
+            self._progress_t[idx[lost]] = obs.t
+        if self.stall_reguide > 0:
+            stalled = np.flatnonzero(obs.t - self._progress_t[idx] >= self.stall_reguide)
+            if len(stalled):
+                self._guide_around(idx[stalled], obs)
+                guide[stalled] = self.progress.window(obs.positions[idx[stalled]], idx[stalled])
+                self._progress_t[idx[stalled]] = obs.t
         self.history.push(frames_from_observation(obs, self.progress, idx, guide), idx)
         state = self.history.state(idx)
         torch = self._torch
@@ -338,11 +361,42 @@ class G2RLPolicy(Policy):
             self._events[i].append((obs.t, path[1:]))
         self.reguided += len(robots)
 
+    def _guide_around(self, robots: np.ndarray, obs: Observation) -> None:
+        """New guidance for stalled ``robots`` around what they see (``stall_reguide``)."""
+        assert self._dist is not None
+        paths: list[np.ndarray] = []
+        for i in robots.tolist():
+            here = (int(obs.positions[i, 0]), int(obs.positions[i, 1]))
+            goal = (int(obs.goals[i, 0]), int(obs.goals[i, 1]))
+            seen = obs.visible_entities(i, self.radius)
+            blocked = np.zeros(self._grid.shape, dtype=bool)
+            blocked[seen[:, 1], seen[:, 2]] = True
+            try:
+                cells = astar(
+                    self._grid,
+                    here,
+                    goal,
+                    blocked=blocked,
+                    heuristic=self._dist[i],
+                    rng=self._guidance_rng,
+                )
+                paths.append(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+            except NoPathError:  # boxed in, or an entity on the goal: the static path
+                paths.append(
+                    global_guidance(
+                        self._grid, here, goal, self._guidance_rng, distance_to_goal=self._dist[i]
+                    )
+                )
+        self.progress.reset(robots, paths)
+        for i, path in zip(robots.tolist(), paths, strict=True):
+            self._events[i].append((obs.t, path[1:]))
+        self.stall_reguided += len(robots)
+
     def stats(self) -> dict[str, float | int | str]:
         """The guidance of every robot, for ``mapfbench render`` (``stat_guidance``),
         ``backoff_waits`` (steps a rolled-back robot waited instead of acting greedily),
         ``random_actions`` (``epsilon``), ``lost_steps`` (robot-steps with no guidance in
-        view), ``reguided`` and ``loop_escapes``."""
+        view), ``reguided``, ``loop_escapes`` and ``stall_reguided``."""
         if not hasattr(self, "_events"):
             return {}
         return {
@@ -352,6 +406,7 @@ class G2RLPolicy(Policy):
             "lost_steps": self.lost_steps,
             "reguided": self.reguided,
             "loop_escapes": self.loop_escapes,
+            "stall_reguided": self.stall_reguided,
         }
 
 

@@ -344,7 +344,7 @@ def _walk_away_problem() -> Problem:
 
 
 def test_lost_steps_count_robot_steps_without_guidance_in_view(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0, reguide=False)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0, reguide=False, stall_reguide=0)
     _always(policy, 2)  # Left: (1, 6) -> (1, 0), then against the west edge
     _play(policy, _walk_away_problem(), 10)
     # guidance (1, 7)..(1, 13) is within 2 columns of (1, 6) and (1, 5), not of (1, 4)..(1, 0)
@@ -461,3 +461,54 @@ def test_bad_loop_parameters_fail_fast(tiny_ckpt):
         G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.5)
     with pytest.raises(ValueError, match="loop_memory"):
         G2RLPolicy(checkpoint=tiny_ckpt, loop_memory=1)
+
+
+def _corridor_problem(height: int) -> Problem:
+    # robot 0 heads east along row height // 2; robot 1 stands on its way
+    row = height // 2
+    grid = Grid(np.zeros((height, 7), dtype=bool))
+    return Problem(grid, [(row, 0), (row, 2)], [(row, 6), (0, 6)], max_steps=40, seed=1)
+
+
+def test_stall_reguide_zero_keeps_the_guidance_of_the_start(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=0)
+    _always(policy, 4)
+    _play(policy, _corridor_problem(3), 20)
+    assert policy.stats()["stall_reguided"] == 0
+    assert policy.progress.path(0)[:3].tolist() == [[1, 0], [1, 1], [1, 2]]
+
+
+def test_stall_reguide_routes_a_waiting_robot_around_what_it_sees(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=3)
+    _always(policy, 4)  # every robot waits: robot 0 collects nothing after its start
+    _play(policy, _corridor_problem(3), 4)
+    # the fourth step is the third without a guidance cell collected
+    assert policy.stats()["stall_reguided"] == 2  # both robots
+    path = policy.progress.path(0)
+    assert path[0].tolist() == [1, 0] and path[-1].tolist() == [1, 6]
+    assert [1, 2] not in path.tolist()  # around robot 1, which robot 0 sees there
+    assert len(path) - 1 == 8  # the shortest such path: one row up or down and back
+    assert len(guidance_at(policy._events[0], 3)) == 8  # recorded for render
+    _play(policy, _corridor_problem(3), 10)
+    assert policy.stats()["stall_reguided"] == 2 * 3  # again every third step
+
+
+def test_stall_reguide_falls_back_to_the_static_path_when_boxed_in(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=3)
+    _always(policy, 4)
+    _play(policy, _corridor_problem(1), 4)  # one row: no way round robot 1
+    assert policy.stats()["stall_reguided"] == 2
+    assert policy.progress.path(0).tolist() == [[0, c] for c in range(7)]
+
+
+def test_stall_reguide_leaves_a_robot_that_collects_its_guidance_alone(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=1)
+    _always(policy, 3)  # Right, along its guidance on an empty row
+    problem = Problem(Grid(np.zeros((1, 12), dtype=bool)), [(0, 0)], [(0, 11)], max_steps=20)
+    assert _play(policy, problem, 10) == [3] * 10
+    assert policy.stats()["stall_reguided"] == 0
+
+
+def test_bad_stall_reguide_fails_fast(tiny_ckpt):
+    with pytest.raises(ValueError, match="stall_reguide"):
+        G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=-1)
