@@ -10,7 +10,14 @@ import numpy as np
 if TYPE_CHECKING:
     from g2rl.config import G2RLConfig
 
-__all__ = ["DISTANCE_METRICS", "GuidanceProgress", "g2rl_reward", "naive_reward", "step_reward"]
+__all__ = [
+    "DISTANCE_METRICS",
+    "GuidanceProgress",
+    "g2rl_reward",
+    "goal_reward",
+    "naive_reward",
+    "step_reward",
+]
 
 DISTANCE_METRICS = ("manhattan", "euclidean")
 """Distances D_r of the naive reward (``config.naive_distance``)."""
@@ -327,6 +334,20 @@ def naive_reward(
     if config.naive_collision:
         r = r + np.where(np.asarray(collided, dtype=bool), config.r2, 0.0)
     return r.astype(np.float32)
+
+
+def goal_reward(config: G2RLConfig, remaining: np.ndarray) -> np.ndarray:
+    """The reward of stepping onto the goal with ``remaining`` guidance cells uncollected.
+
+    The goal is the guidance's last cell, so the step collects all of them (N_e =
+    ``remaining``) and ends the episode: it is the exact return of that move, with nothing
+    to bootstrap. ``r1 + N_e x r3`` for equation (1), ``naive_on_path`` for the naive reward.
+    """
+    ne = np.asarray(remaining, dtype=np.int64)
+    if config.reward == "g2rl":
+        return g2rl_reward(ne, np.zeros(ne.shape, dtype=bool), config)
+    zero = np.zeros(ne.shape)
+    return naive_reward(np.maximum(ne, 1), zero, zero.astype(bool), config)
 
 
 def step_reward(

@@ -15,10 +15,10 @@ import numpy as np
 from g2rl.config import G2RLConfig
 from g2rl.guidance import global_guidance
 from g2rl.observation import FrameHistory, frames_from_observation
-from g2rl.reward import GuidanceProgress
+from g2rl.reward import GuidanceProgress, goal_reward
 from mapfbench.errors import NoPathError
 from mapfbench.grid import ACTIONS, IDLE, MOVES
-from mapfbench.observation import Observation
+from mapfbench.observation import EMPTY, Observation
 from mapfbench.problem import Problem
 from mapfbench.replay import GuidanceEvent, encode_run_guidance
 from mapfbench.search import astar
@@ -166,6 +166,12 @@ class G2RLPolicy(Policy):
     loop_memory : int
         Cells a robot remembers for ``loop_escape``, counted in moves, not steps (default
         4: a two-cell loop is caught at its third move, a four-cell one at its fifth).
+    loop_wait : int
+        A robot that has waited at each of its last ``loop_wait`` steps is caught too
+        (default 10; 0 never): with probability ``loop_escape`` it takes its best move into
+        a free cell instead of waiting again. Two robots standing diagonally beside one cell
+        that both need see mirror images of one situation and wait for each other for ever
+        (docs/g2rl.md, "The ninth round"). ``stat_wait_escapes`` counts those moves.
     stall_reguide : int
         Steps without collecting a guidance cell after which a robot gets new guidance:
         a shortest path from where it stands that avoids the cells where it sees dynamic
@@ -174,6 +180,15 @@ class G2RLPolicy(Policy):
         and a robot behind a queue of obstacles, or in a pocket beside guidance it cannot
         reach, waits there (docs/g2rl.md, "The ninth round"). ``stat_stall_reguided``
         counts the new guidance.
+    exact_goal_value : bool
+        Value the move onto a neighbouring goal cell, where the robot sees no entity, by
+        its exact return instead of the network's estimate (default True, a departure;
+        False is the paper's rule): the reward for reaching the goal, ``r1 + N_e x r3``
+        with N_e the remaining guidance (``naive_on_path`` for a naive-reward
+        checkpoint). That step ends the episode, so its value is its reward, with nothing
+        to bootstrap; the network's estimate is its least trained, and in cluttered views
+        it ranks the move below waiting (docs/g2rl.md, "The sixth round" and "The ninth
+        round"). The other actions keep their estimates.
     """
 
     observability: ClassVar = "local"
@@ -191,7 +206,9 @@ class G2RLPolicy(Policy):
         reguide: bool = True,
         loop_escape: float = 0.5,
         loop_memory: int = 4,
+        loop_wait: int = 10,
         stall_reguide: int = 7,
+        exact_goal_value: bool = True,
     ) -> None:
         if not 0.0 <= backoff < 1.0:
             raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
@@ -201,6 +218,8 @@ class G2RLPolicy(Policy):
             raise ValueError(f"loop_escape must be in [0, 1], got {loop_escape!r}")
         if loop_memory < 2:
             raise ValueError(f"loop_memory must be >= 2, got {loop_memory}")
+        if loop_wait < 0:
+            raise ValueError(f"loop_wait must be >= 0, got {loop_wait}")
         if stall_reguide < 0:
             raise ValueError(f"stall_reguide must be >= 0, got {stall_reguide}")
         if threads < 1:
@@ -222,7 +241,9 @@ class G2RLPolicy(Policy):
         self.reguide = bool(reguide)
         self.loop_escape = float(loop_escape)
         self.loop_memory = int(loop_memory)
+        self.loop_wait = int(loop_wait)
         self.stall_reguide = int(stall_reguide)
+        self.exact_goal_value = bool(exact_goal_value)
         self.radius: int = self.config.radius
         self._torch = torch
 
@@ -235,6 +256,9 @@ class G2RLPolicy(Policy):
         self._backoff_rng = np.random.default_rng([*stream, 1])
         self._epsilon_rng = np.random.default_rng([*stream, 2])
         self._loop_rng = np.random.default_rng([*stream, 3])
+        self._wait_rng = np.random.default_rng([*stream, 4])
+        self._waits = np.zeros(n, dtype=np.int64)  # consecutive steps each robot waited
+        self.wait_escapes = 0
         # the last cells each robot stood on, one entry per move, most recent first; the
         # start fills it until the robot has moved
         starts = np.asarray(problem.starts, dtype=np.int64)
@@ -296,7 +320,10 @@ class G2RLPolicy(Policy):
         with torch.inference_mode():
             x = torch.from_numpy(state).to(self.device)
             q = self.model(x)
-        chosen = q.argmax(dim=1).cpu().numpy()
+        values = q.cpu().numpy()
+        if self.exact_goal_value:
+            self._value_goal_moves(idx, obs, values)
+        chosen = values.argmax(axis=1)
         if self.epsilon > 0.0:
             pick = np.flatnonzero(self._epsilon_rng.random(len(idx)) < self.epsilon)
             chosen[pick] = self._epsilon_rng.integers(0, len(ACTIONS), len(pick))
@@ -312,7 +339,10 @@ class G2RLPolicy(Policy):
                 chosen[wait] = IDLE
                 self.backoff_waits += len(wait)
         if self.loop_escape > 0.0:
-            self._escape_loops(idx, obs.positions[idx], q.cpu().numpy(), chosen)
+            self._escape_loops(idx, obs.positions[idx], values, chosen)
+            if self.loop_wait > 0:
+                self._escape_waits(idx, obs.positions[idx], values, chosen)
+        self._waits[idx] = np.where(chosen == IDLE, self._waits[idx] + 1, 0)
         actions[idx] = chosen
         self._last_action[idx] = chosen
         self._last_cell[idx] = obs.positions[idx]
@@ -321,6 +351,19 @@ class G2RLPolicy(Policy):
         self._trail[moved, 1:] = self._trail[moved, :-1]
         self._trail[moved, 0] = obs.positions[moved]
         return actions
+
+    def _value_goal_moves(self, idx: np.ndarray, obs: Observation, values: np.ndarray) -> None:
+        """Put the exact return on the moves onto free neighbouring goals, in place."""
+        offset = obs.goals[idx] - obs.positions[idx]
+        near = np.flatnonzero(np.abs(offset).sum(axis=1) == 1)
+        if not len(near):
+            return
+        r = self.radius
+        views = obs.windows(idx[near], r)
+        on_goal = views[np.arange(len(near)), r + offset[near, 0], r + offset[near, 1]]
+        rows = near[on_goal == EMPTY]
+        action = (offset[rows, None, :] == MOVES[None, :IDLE]).all(axis=2).argmax(axis=1)
+        values[rows, action] = goal_reward(self.config, self.progress.remaining[idx[rows]])
 
     def _escape_loops(
         self, idx: np.ndarray, here: np.ndarray, q: np.ndarray, chosen: np.ndarray
@@ -342,6 +385,27 @@ class G2RLPolicy(Policy):
         values[:, :IDLE][seen[escape]] = -np.inf
         chosen[escape] = values.argmax(axis=1)
         self.loop_escapes += len(escape)
+
+    def _escape_waits(
+        self, idx: np.ndarray, here: np.ndarray, q: np.ndarray, chosen: np.ndarray
+    ) -> None:
+        """Turn some waits of robots that have waited ``loop_wait`` steps into moves."""
+        caught = np.flatnonzero((chosen == IDLE) & (self._waits[idx] >= self.loop_wait))
+        if not len(caught):
+            return
+        escape = caught[self._wait_rng.random(len(caught)) < self.loop_escape]
+        if not len(escape):
+            return
+        targets = here[escape, None, :] + MOVES[None, :IDLE]  # (k, 4, 2)
+        rows, cols = targets[..., 0], targets[..., 1]
+        height, width = self._grid.shape
+        inside = (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
+        free = inside.copy()
+        free[inside] = ~self._grid.blocked[rows[inside], cols[inside]]
+        values = np.where(free, q[escape, :IDLE], -np.inf)
+        movable = free.any(axis=1)
+        chosen[escape[movable]] = values[movable].argmax(axis=1)
+        self.wait_escapes += int(movable.sum())
 
     def _guide_again(self, robots: np.ndarray, obs: Observation) -> None:
         """New A* guidance for ``robots`` from where they stand (``reguide``)."""
@@ -396,7 +460,7 @@ class G2RLPolicy(Policy):
         """The guidance of every robot, for ``mapfbench render`` (``stat_guidance``),
         ``backoff_waits`` (steps a rolled-back robot waited instead of acting greedily),
         ``random_actions`` (``epsilon``), ``lost_steps`` (robot-steps with no guidance in
-        view), ``reguided``, ``loop_escapes`` and ``stall_reguided``."""
+        view), ``reguided``, ``loop_escapes``, ``wait_escapes`` and ``stall_reguided``."""
         if not hasattr(self, "_events"):
             return {}
         return {
@@ -406,6 +470,7 @@ class G2RLPolicy(Policy):
             "lost_steps": self.lost_steps,
             "reguided": self.reguided,
             "loop_escapes": self.loop_escapes,
+            "wait_escapes": self.wait_escapes,
             "stall_reguided": self.stall_reguided,
         }
 

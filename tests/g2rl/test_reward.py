@@ -7,7 +7,7 @@ import pytest
 
 from g2rl.config import G2RLConfig
 from g2rl.observation import encode_frames, local_windows
-from g2rl.reward import GuidanceProgress, g2rl_reward, naive_reward, step_reward
+from g2rl.reward import GuidanceProgress, g2rl_reward, goal_reward, naive_reward, step_reward
 from mapfbench.dynamic import DynamicObstacles
 from mapfbench.grid import Grid
 from mapfbench.problem import Problem
@@ -210,3 +210,10 @@ def test_guidance_paths_are_validated(path: np.ndarray, message: str) -> None:
     progress = GuidanceProgress(1, (3, 3), 1)
     with pytest.raises(ValueError, match=message):
         progress.reset([0], [path])
+
+
+def test_goal_reward_is_the_reward_of_collecting_the_remaining_guidance() -> None:
+    config = G2RLConfig()
+    np.testing.assert_allclose(goal_reward(config, np.array([1, 7])), [-0.01 + 0.1, -0.01 + 0.7])
+    naive = G2RLConfig(reward="naive")
+    np.testing.assert_allclose(goal_reward(naive, np.array([1, 7])), [0.01, 0.01])

@@ -512,3 +512,52 @@ def test_stall_reguide_leaves_a_robot_that_collects_its_guidance_alone(tiny_ckpt
 def test_bad_stall_reguide_fails_fast(tiny_ckpt):
     with pytest.raises(ValueError, match="stall_reguide"):
         G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=-1)
+
+
+def test_loop_wait_moves_a_robot_that_keeps_waiting(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.0, loop_wait=3, stall_reguide=0)
+    _cycle(policy, [torch.tensor([0.1, 0.2, 0.3, 0.0, 1.0])])  # Idle, then Left
+    assert _play(policy, _open_problem(), 8) == [4, 4, 4, 2, 4, 4, 4, 2]
+    assert policy.stats()["wait_escapes"] == 2
+    for off in ({"loop_wait": 0}, {"loop_escape": 0.0}):
+        still = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=0, **off)  # type: ignore[arg-type]
+        _cycle(still, [torch.tensor([0.1, 0.2, 0.3, 0.0, 1.0])])
+        assert _play(still, _open_problem(), 8) == [4] * 8
+        assert still.stats()["wait_escapes"] == 0
+
+
+def test_loop_wait_never_moves_into_a_wall(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.0, loop_wait=2, stall_reguide=0)
+    _cycle(policy, [torch.tensor([0.9, 0.1, 0.8, 0.2, 1.0])])  # Up, Left first: off the map
+    problem = Problem(Grid(np.zeros((4, 4), dtype=bool)), [(0, 0)], [(3, 3)], max_steps=10)
+    assert _play(policy, problem, 3) == [4, 4, 3]  # Right, the best move that can happen
+
+
+def test_bad_loop_wait_fails_fast(tiny_ckpt):
+    with pytest.raises(ValueError, match="loop_wait"):
+        G2RLPolicy(checkpoint=tiny_ckpt, loop_wait=-1)
+
+
+def _beside_goal_problem(n: int = 1) -> Problem:
+    # robot 0 at (1, 1), its goal (1, 2) one step to the right; robot 1 stands on that goal
+    starts, goals = [(1, 1), (1, 2)][:n], [(1, 2), (0, 0)][:n]
+    return Problem(Grid(np.zeros((3, 4), dtype=bool)), starts, goals, max_steps=10)
+
+
+def test_exact_goal_value_moves_onto_a_free_goal_the_network_undervalues(tiny_ckpt):
+    # the network ranks waiting (0.085) above every move, the move onto the goal too; its
+    # exact value is r1 + r3 = 0.09 with one guidance cell left
+    for exact, expected in ((False, 4), (True, 3)):
+        policy = G2RLPolicy(checkpoint=tiny_ckpt, exact_goal_value=exact)
+        _cycle(policy, [torch.tensor([0.0, 0.0, 0.05, 0.0, 0.085])])
+        assert _play(policy, _beside_goal_problem(), 1) == [expected]
+    # an estimate above the exact value is kept: waiting at 0.095 still wins
+    policy = G2RLPolicy(checkpoint=tiny_ckpt)
+    _cycle(policy, [torch.tensor([0.0, 0.0, 0.05, 0.0, 0.095])])
+    assert _play(policy, _beside_goal_problem(), 1) == [4]
+
+
+def test_exact_goal_value_leaves_a_goal_another_robot_stands_on(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt)
+    _cycle(policy, [torch.tensor([0.0, 0.0, 0.05, 0.0, 0.085])])
+    assert _play(policy, _beside_goal_problem(2), 1) == [4]
