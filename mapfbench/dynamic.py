@@ -338,12 +338,7 @@ def _trajectories(grid: Grid, starts: np.ndarray, goals: np.ndarray) -> list[np.
     (100x100 map, 1000 obstacles: about 0.2 s).
     """
     adj = grid.adjacency.tocsr()
-    is_start = np.zeros(grid.size, dtype=bool)
-    is_start[starts] = True
-    keep = ~is_start[adj.indices]
-    rows = np.repeat(np.arange(grid.size), np.diff(adj.indptr))
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=grid.size))])
-    avoiding = scipy.sparse.csr_matrix((adj.data[keep], adj.indices[keep], indptr), shape=adj.shape)
+    avoiding = _start_avoiding_graph(grid, starts)
     paths: list[np.ndarray] = []
     for s, g in zip(starts.tolist(), goals.tolist(), strict=True):
         if s == g:
@@ -354,6 +349,17 @@ def _trajectories(grid: Grid, starts: np.ndarray, goals: np.ndarray) -> list[np.
             pred = _predecessors(adj, s)
         paths.append(_walk_back(pred, s, g))
     return paths
+
+
+def _start_avoiding_graph(grid: Grid, starts: np.ndarray) -> scipy.sparse.csr_matrix:
+    """The map's adjacency with every edge into one of ``starts`` removed."""
+    adj = grid.adjacency.tocsr()
+    is_start = np.zeros(grid.size, dtype=bool)
+    is_start[starts] = True
+    keep = ~is_start[adj.indices]
+    rows = np.repeat(np.arange(grid.size), np.diff(adj.indptr))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=grid.size))])
+    return scipy.sparse.csr_matrix((adj.data[keep], adj.indices[keep], indptr), shape=adj.shape)
 
 
 def _predecessors(graph: scipy.sparse.csr_matrix, source: int) -> np.ndarray:
