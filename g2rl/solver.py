@@ -420,9 +420,7 @@ class G2RLPolicy(Policy):
             )
             for i in robots.tolist()
         ]
-        self.progress.reset(robots, paths)
-        for i, path in zip(robots.tolist(), paths, strict=True):
-            self._events[i].append((obs.t, path[1:]))
+        self._give_guidance(robots, paths, obs.t)
         self.reguided += len(robots)
 
     def _guide_around(self, robots: np.ndarray, obs: Observation) -> None:
@@ -451,10 +449,14 @@ class G2RLPolicy(Policy):
                         self._grid, here, goal, self._guidance_rng, distance_to_goal=self._dist[i]
                     )
                 )
+        self._give_guidance(robots, paths, obs.t)
+        self.stall_reguided += len(robots)
+
+    def _give_guidance(self, robots: np.ndarray, paths: list[np.ndarray], t: int) -> None:
+        """Replace the guidance of ``robots`` at step ``t``, recorded for render."""
         self.progress.reset(robots, paths)
         for i, path in zip(robots.tolist(), paths, strict=True):
-            self._events[i].append((obs.t, path[1:]))
-        self.stall_reguided += len(robots)
+            self._events[i].append((t, path[1:]))
 
     def stats(self) -> dict[str, float | int | str]:
         """The guidance of every robot, for ``mapfbench render`` (``stat_guidance``),
