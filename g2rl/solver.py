@@ -396,12 +396,8 @@ class G2RLPolicy(Policy):
         escape = caught[self._wait_rng.random(len(caught)) < self.loop_escape]
         if not len(escape):
             return
-        targets = here[escape, None, :] + MOVES[None, :IDLE]  # (k, 4, 2)
-        rows, cols = targets[..., 0], targets[..., 1]
-        height, width = self._grid.shape
-        inside = (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
-        free = inside.copy()
-        free[inside] = ~self._grid.blocked[rows[inside], cols[inside]]
+        cells = here[escape, 0] * self._grid.width + here[escape, 1]
+        free = self._grid.neighbor_table[cells] >= 0  # (k, 4): moves that can happen
         values = np.where(free, q[escape, :IDLE], -np.inf)
         movable = free.any(axis=1)
         chosen[escape[movable]] = values[movable].argmax(axis=1)
