@@ -67,15 +67,15 @@ def summarize_dir(path: Path, long: int) -> pd.DataFrame:
     whole = raw.groupby("solver", as_index=False)[["steps", "idle", "hit", "long"]].sum()
     raw = pd.concat([raw, whole.assign(scenario="(all)")], ignore_index=True)
     raw = raw.sort_values(["solver", "scenario"], ignore_index=True)
-    steps, hits = raw["steps"].clip(lower=1), raw["hit"].clip(lower=1)
+    per_step, per_hit = raw["steps"].clip(lower=1), raw["hit"].clip(lower=1)
     return pd.DataFrame(
         {
             "solver": raw["solver"],
             "scenario": raw["scenario"],
             "steps": raw["steps"],
-            "idle %": (100 * raw["idle"] / steps).round(1),
-            "collisions %": (100 * raw["hit"] / steps).round(1),
-            f"in runs >= {long} %": (100 * raw["long"] / hits).round(1),
+            "idle %": (100 * raw["idle"] / per_step).round(1),
+            "collisions %": (100 * raw["hit"] / per_step).round(1),
+            f"in runs >= {long} %": (100 * raw["long"] / per_hit).round(1),
         }
     )
 
