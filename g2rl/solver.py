@@ -16,6 +16,7 @@ from g2rl.config import G2RLConfig
 from g2rl.guidance import global_guidance
 from g2rl.observation import FrameHistory, frames_from_observation
 from g2rl.reward import GuidanceProgress, goal_reward
+from g2rl.symmetry import N_SYMMETRIES, transform_actions, transform_states
 from mapfbench.errors import NoPathError
 from mapfbench.grid import ACTIONS, IDLE, MOVES
 from mapfbench.observation import EMPTY, Observation
@@ -189,6 +190,18 @@ class G2RLPolicy(Policy):
         to bootstrap; the network's estimate is its least trained, and in cluttered views
         it ranks the move below waiting (docs/g2rl.md, "The sixth round" and "The ninth
         round"). The other actions keep their estimates.
+    symmetries : int
+        8 (default), 4 or 1 (the paper's rule): the Q-values are the mean of the network's
+        values for the state turned by each of the 8 symmetries of the square grid
+        (rotations and reflections about the robot), or by the 4 that keep rows and columns
+        apart (the reflections), each mapped back to the robot's own actions (test-time
+        augmentation, a departure). The world has these symmetries, and ``g2rl.pt`` was
+        fine-tuned on turned transitions (``augment_symmetry``), so every turned view asks
+        the network the same question; the mean averages out part of its estimates' noise,
+        which decides the greedy action where the values are close (docs/g2rl.md, "The
+        tenth round"). It costs ``symmetries`` times the forward pass: about 8 ms a step for
+        one robot, but 1 s for 128 robots on one core, so the multi-robot suite runs
+        ``g2rl:symmetries=1``.
     """
 
     observability: ClassVar = "local"
@@ -209,6 +222,7 @@ class G2RLPolicy(Policy):
         loop_wait: int = 10,
         stall_reguide: int = 7,
         exact_goal_value: bool = True,
+        symmetries: int = 8,
     ) -> None:
         if not 0.0 <= backoff < 1.0:
             raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
@@ -224,6 +238,8 @@ class G2RLPolicy(Policy):
             raise ValueError(f"stall_reguide must be >= 0, got {stall_reguide}")
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
+        if symmetries not in (1, 4, N_SYMMETRIES):
+            raise ValueError(f"symmetries must be 1, 4 or 8, got {symmetries!r}")
         if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
             raise ValueError(f"device must be 'cpu' or 'cuda[:N]', got {device!r}")
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -244,6 +260,12 @@ class G2RLPolicy(Policy):
         self.loop_wait = int(loop_wait)
         self.stall_reguide = int(stall_reguide)
         self.exact_goal_value = bool(exact_goal_value)
+        # codes of g2rl.symmetry: bit 0 transposes, so the even codes are the reflections
+        step = 2 if symmetries == 4 else 1
+        self._symmetries = list(range(0, step * symmetries, step))
+        self._symmetry_actions = [
+            transform_actions(np.arange(len(ACTIONS)), c) for c in self._symmetries
+        ]
         self.radius: int = self.config.radius
         self._torch = torch
 
@@ -315,12 +337,7 @@ class G2RLPolicy(Policy):
                 guide[stalled] = self.progress.window(obs.positions[idx[stalled]], idx[stalled])
                 self._progress_t[idx[stalled]] = obs.t
         self.history.push(frames_from_observation(obs, self.progress, idx, guide), idx)
-        state = self.history.state(idx)
-        torch = self._torch
-        with torch.inference_mode():
-            x = torch.from_numpy(state).to(self.device)
-            q = self.model(x)
-        values = q.cpu().numpy()
+        values = self._q_values(self.history.state(idx))
         if self.exact_goal_value:
             self._value_goal_moves(idx, obs, values)
         chosen = values.argmax(axis=1)
@@ -351,6 +368,22 @@ class G2RLPolicy(Policy):
         self._trail[moved, 1:] = self._trail[moved, :-1]
         self._trail[moved, 0] = obs.positions[moved]
         return actions
+
+    def _q_values(self, state: np.ndarray) -> np.ndarray:
+        """Q-values ``(B, actions)`` of the states, averaged over ``symmetries`` turns."""
+        k = len(self._symmetries)
+        batch = (
+            state
+            if k == 1
+            else np.concatenate([transform_states(state, c) for c in self._symmetries])
+        )
+        with self._torch.inference_mode():
+            q = self.model(self._torch.from_numpy(batch).to(self.device)).cpu().numpy()
+        if k == 1:
+            return q
+        # in the world turned by code c, action a of the robot is action table[a]
+        turned = q.reshape(k, len(state), q.shape[1])
+        return np.mean([turned[j][:, t] for j, t in enumerate(self._symmetry_actions)], axis=0)
 
     def _value_goal_moves(self, idx: np.ndarray, obs: Observation, values: np.ndarray) -> None:
         """Put the exact return on the moves onto free neighbouring goals, in place."""

@@ -68,7 +68,7 @@ def test_one_batched_forward_per_step_over_active_robots(tiny_ckpt):
         actions = policy.act(obs)
         assert actions.shape == (3,) and ((actions >= 0) & (actions <= 4)).all()
         sim.step(actions)
-    assert batches == [3] * 5
+    assert batches == [3 * 8] * 5  # every robot's state in each of the 8 turns
 
 
 def test_greedy_actions_are_deterministic(tiny_ckpt):
@@ -283,6 +283,8 @@ def _always(policy: G2RLPolicy, action: int) -> None:
 
 
 def _cycle(policy: G2RLPolicy, order: list[torch.Tensor]) -> None:
+    # scripted values are the same in every turned view, so the policies given them average
+    # over no symmetries (symmetries=1): the rules act on exactly these values
     calls = itertools.count()
     policy.model.forward = lambda x: order[next(calls) % len(order)].repeat(len(x), 1)  # type: ignore[method-assign]
 
@@ -304,14 +306,14 @@ def _wall_problem() -> Problem:
 
 
 def test_backoff_zero_repeats_a_rolled_back_move(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0)
     _always(policy, 3)
     assert _play(policy, _wall_problem(), 60) == [3] * 60
     assert policy.stats()["backoff_waits"] == 0
 
 
 def test_backoff_waits_after_rolled_back_moves_only(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.5)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.5)
     _always(policy, 3)
     actions = _play(policy, _wall_problem(), 200)
     idles = actions.count(4)
@@ -323,7 +325,7 @@ def test_backoff_waits_after_rolled_back_moves_only(tiny_ckpt):
 
 
 def test_backoff_leaves_moves_that_happen_alone(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.9)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.9)
     _always(policy, 1)  # Down, along the free west column of a 6 x 6 map
     problem = Problem(Grid(np.zeros((6, 6), dtype=bool)), [(0, 0)], [(5, 5)], max_steps=5, seed=1)
     assert _play(policy, problem, 5) == [1] * 5
@@ -332,7 +334,10 @@ def test_backoff_leaves_moves_that_happen_alone(tiny_ckpt):
 
 def test_backoff_does_not_change_the_guidance(tiny_ckpt):
     problem = _problem()
-    a, b = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0), G2RLPolicy(checkpoint=tiny_ckpt)
+    a, b = (
+        G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0),
+        G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1),
+    )
     a.reset(problem)
     b.reset(problem)
     assert a.stats()["guidance"] == b.stats()["guidance"]
@@ -344,7 +349,9 @@ def _walk_away_problem() -> Problem:
 
 
 def test_lost_steps_count_robot_steps_without_guidance_in_view(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0, reguide=False, stall_reguide=0)
+    policy = G2RLPolicy(
+        checkpoint=tiny_ckpt, symmetries=1, backoff=0.0, reguide=False, stall_reguide=0
+    )
     _always(policy, 2)  # Left: (1, 6) -> (1, 0), then against the west edge
     _play(policy, _walk_away_problem(), 10)
     # guidance (1, 7)..(1, 13) is within 2 columns of (1, 6) and (1, 5), not of (1, 4)..(1, 0)
@@ -354,7 +361,7 @@ def test_lost_steps_count_robot_steps_without_guidance_in_view(tiny_ckpt):
 
 
 def test_reguide_gives_a_lost_robot_new_guidance_from_where_it_stands(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0, reguide=True)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0, reguide=True)
     _always(policy, 2)
     _play(policy, _walk_away_problem(), 4)
     stats = policy.stats()
@@ -371,10 +378,10 @@ def test_epsilon_takes_that_share_of_random_actions(tiny_ckpt):
     # Right pins the robot to the east edge, far from its goal in the south-west corner
     free = Grid(np.zeros((20, 20), dtype=bool))
     problem = Problem(free, [(0, 19)], [(19, 0)], max_steps=400, seed=1)
-    greedy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0)
+    greedy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0)
     _always(greedy, 3)
     assert set(_play(greedy, problem, 50)) == {3} and greedy.stats()["random_actions"] == 0
-    noisy = G2RLPolicy(checkpoint=tiny_ckpt, backoff=0.0, epsilon=0.5)
+    noisy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0, epsilon=0.5)
     _always(noisy, 3)
     actions = np.array(_play(noisy, problem, 400))
     random = int(noisy.stats()["random_actions"])
@@ -397,14 +404,14 @@ def _open_problem() -> Problem:
 
 
 def test_loop_escape_zero_keeps_the_greedy_loop(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=0.0)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=0.0)
     _alternate(policy)
     assert _play(policy, _open_problem(), 12) == [2, 3] * 6
     assert policy.stats()["loop_escapes"] == 0
 
 
 def test_loop_escape_leaves_one_step_aside_and_back_alone(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.0)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=1.0)
     _alternate(policy)
     actions = _play(policy, _open_problem(), 3)
     # (3,3) -> (3,2) -> back to (3,3) is not a loop yet; the third move, Left into (3,2)
@@ -418,7 +425,7 @@ def test_loop_memory_counts_moves_not_waits(tiny_ckpt):
     left, right, wait = ([0.2, 0.3, 1.0, 0.5, 0.1], [0.2, 0.3, 0.5, 1.0, 0.1], [0, 0, 0, 0, 1.0])
     order = [torch.tensor(v) for v in (left, wait, wait, wait, right, wait, wait, wait)]
     for escape, expected in ((0.0, 2), (1.0, 3)):
-        policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=escape, loop_memory=4)
+        policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=escape, loop_memory=4)
         _cycle(policy, order)
         actions = _play(policy, _open_problem(), 9)
         assert actions[:8] == [2, 4, 4, 4, 3, 4, 4, 4]
@@ -427,7 +434,7 @@ def test_loop_memory_counts_moves_not_waits(tiny_ckpt):
 
 
 def test_loop_escape_never_reenters_remembered_cells(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.0, loop_memory=4)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=1.0, loop_memory=4)
     _alternate(policy)
     problem = _open_problem()
     policy.reset(problem)
@@ -444,7 +451,7 @@ def test_loop_escape_never_reenters_remembered_cells(tiny_ckpt):
 
 
 def test_loop_escape_takes_that_share_of_caught_moves(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=0.5, backoff=0.0)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=0.5, backoff=0.0)
     _cycle(
         policy, [torch.tensor([0.0, 0.0, 1.0, 0.5, 0.9]), torch.tensor([0.0, 0.0, 0.5, 1.0, 0.9])]
     )
@@ -471,7 +478,7 @@ def _corridor_problem(height: int) -> Problem:
 
 
 def test_stall_reguide_zero_keeps_the_guidance_of_the_start(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=0)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=0)
     _always(policy, 4)
     _play(policy, _corridor_problem(3), 20)
     assert policy.stats()["stall_reguided"] == 0
@@ -479,7 +486,7 @@ def test_stall_reguide_zero_keeps_the_guidance_of_the_start(tiny_ckpt):
 
 
 def test_stall_reguide_routes_a_waiting_robot_around_what_it_sees(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=3)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=3)
     _always(policy, 4)  # every robot waits: robot 0 collects nothing after its start
     _play(policy, _corridor_problem(3), 4)
     # the fourth step is the third without a guidance cell collected
@@ -494,7 +501,7 @@ def test_stall_reguide_routes_a_waiting_robot_around_what_it_sees(tiny_ckpt):
 
 
 def test_stall_reguide_falls_back_to_the_static_path_when_boxed_in(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=3)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=3)
     _always(policy, 4)
     _play(policy, _corridor_problem(1), 4)  # one row: no way round robot 1
     assert policy.stats()["stall_reguided"] == 2
@@ -502,7 +509,7 @@ def test_stall_reguide_falls_back_to_the_static_path_when_boxed_in(tiny_ckpt):
 
 
 def test_stall_reguide_leaves_a_robot_that_collects_its_guidance_alone(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=1)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=1)
     _always(policy, 3)  # Right, along its guidance on an empty row
     problem = Problem(Grid(np.zeros((1, 12), dtype=bool)), [(0, 0)], [(0, 11)], max_steps=20)
     assert _play(policy, problem, 10) == [3] * 10
@@ -515,19 +522,23 @@ def test_bad_stall_reguide_fails_fast(tiny_ckpt):
 
 
 def test_loop_wait_moves_a_robot_that_keeps_waiting(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.0, loop_wait=3, stall_reguide=0)
+    policy = G2RLPolicy(
+        checkpoint=tiny_ckpt, symmetries=1, loop_escape=1.0, loop_wait=3, stall_reguide=0
+    )
     _cycle(policy, [torch.tensor([0.1, 0.2, 0.3, 0.0, 1.0])])  # Idle, then Left
     assert _play(policy, _open_problem(), 8) == [4, 4, 4, 2, 4, 4, 4, 2]
     assert policy.stats()["wait_escapes"] == 2
     for off in ({"loop_wait": 0}, {"loop_escape": 0.0}):
-        still = G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=0, **off)  # type: ignore[arg-type]
+        still = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=0, **off)  # type: ignore[arg-type]
         _cycle(still, [torch.tensor([0.1, 0.2, 0.3, 0.0, 1.0])])
         assert _play(still, _open_problem(), 8) == [4] * 8
         assert still.stats()["wait_escapes"] == 0
 
 
 def test_loop_wait_never_moves_into_a_wall(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.0, loop_wait=2, stall_reguide=0)
+    policy = G2RLPolicy(
+        checkpoint=tiny_ckpt, symmetries=1, loop_escape=1.0, loop_wait=2, stall_reguide=0
+    )
     _cycle(policy, [torch.tensor([0.9, 0.1, 0.8, 0.2, 1.0])])  # Up, Left first: off the map
     problem = Problem(Grid(np.zeros((4, 4), dtype=bool)), [(0, 0)], [(3, 3)], max_steps=10)
     assert _play(policy, problem, 3) == [4, 4, 3]  # Right, the best move that can happen
@@ -548,16 +559,51 @@ def test_exact_goal_value_moves_onto_a_free_goal_the_network_undervalues(tiny_ck
     # the network ranks waiting (0.085) above every move, the move onto the goal too; its
     # exact value is r1 + r3 = 0.09 with one guidance cell left
     for exact, expected in ((False, 4), (True, 3)):
-        policy = G2RLPolicy(checkpoint=tiny_ckpt, exact_goal_value=exact)
+        policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, exact_goal_value=exact)
         _cycle(policy, [torch.tensor([0.0, 0.0, 0.05, 0.0, 0.085])])
         assert _play(policy, _beside_goal_problem(), 1) == [expected]
     # an estimate above the exact value is kept: waiting at 0.095 still wins
-    policy = G2RLPolicy(checkpoint=tiny_ckpt)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1)
     _cycle(policy, [torch.tensor([0.0, 0.0, 0.05, 0.0, 0.095])])
     assert _play(policy, _beside_goal_problem(), 1) == [4]
 
 
 def test_exact_goal_value_leaves_a_goal_another_robot_stands_on(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt)
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1)
     _cycle(policy, [torch.tensor([0.0, 0.0, 0.05, 0.0, 0.085])])
     assert _play(policy, _beside_goal_problem(2), 1) == [4]
+
+
+def _random_states(config: G2RLConfig, n: int = 6) -> np.ndarray:
+    shape = (n, config.input_frames, config.fov, config.fov, 4)
+    return np.random.default_rng(3).integers(0, 2, size=shape, dtype=np.uint8)
+
+
+@pytest.mark.parametrize("k", [4, 8])
+def test_symmetries_average_the_values_of_the_turned_states(tiny_ckpt, k):
+    # the mean over a group of symmetries is equivariant: turning the state by one of them
+    # permutes the averaged values as that turn maps the actions, up to float rounding
+    from g2rl.symmetry import transform_actions, transform_states
+
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=k)
+    states = _random_states(TINY)
+    values = policy._q_values(states)
+    plain = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1)._q_values(states)
+    assert not np.allclose(values, plain)  # the tiny network is not symmetric itself
+    for code in range(0, 8, 8 // k):
+        turned = policy._q_values(transform_states(states, code))
+        table = transform_actions(np.arange(5), code)
+        np.testing.assert_allclose(turned[:, table], values, rtol=1e-5, atol=1e-6)
+
+
+def test_symmetries_one_is_the_network_itself(tiny_ckpt):
+    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1)
+    states = _random_states(TINY)
+    with torch.inference_mode():
+        direct = policy.model(torch.from_numpy(states)).numpy()
+    np.testing.assert_array_equal(policy._q_values(states), direct)
+
+
+def test_bad_symmetries_fail_fast(tiny_ckpt):
+    with pytest.raises(ValueError, match="symmetries must be 1, 4 or 8"):
+        G2RLPolicy(checkpoint=tiny_ckpt, symmetries=2)
