@@ -6,7 +6,9 @@ paper's training setup (100x100 maps of the three families, batch 32, prioritize
 
 1. Inference, one torch thread: milliseconds per robot-step for one robot (batch 1) and for
    128 robots in one batched forward pass. Paper (i7-8750H): 11-28 ms single-robot, 6.2 ms
-   multi-robot; targets: < 5 ms single, < 1 ms per robot batched.
+   multi-robot; targets: < 5 ms single, < 1 ms per robot batched. Then the solver's values
+   averaged over the grid's 8 symmetries (``symmetries``: 1 against the default 8, the shipped
+   ``g2rl.pt``), per step for one robot and per robot-step for 128, with the ratio to the paper.
 2. One Double DQN update (batch 32) split into replay sampling, target computation (two
    no-grad forward passes), the forward pass with gradients, backward and the optimizer step,
    at 1 and 2 threads.
@@ -42,6 +44,7 @@ from g2rl.ddqn import ddqn_loss, double_dqn_targets
 from g2rl.env import TrainingEnv
 from g2rl.network import G2RLNet, count_parameters
 from g2rl.replay import PrioritizedReplay
+from g2rl.solver import G2RLPolicy
 from g2rl.train import train
 
 __all__ = ["main"]
@@ -77,6 +80,21 @@ def inference(config: G2RLConfig, repeats: int) -> None:
             f"   batch {batch:>3}: {ms:7.2f} ms per step, {ms / batch:6.3f} ms per robot-step"
             f"  (target < {target:g} ms per robot-step)"
         )
+
+
+def symmetric_inference(repeats: int) -> None:
+    print("   the solver's values (G2RLPolicy._q_values, shipped g2rl.pt), 1 thread:")
+    for k in (1, 8):
+        policy = G2RLPolicy(symmetries=k)
+        shape = (policy.config.input_frames, policy.config.fov, policy.config.fov, 4)
+        for batch, paper in ((1, 11.0), (128, 6.2)):
+            states = np.random.default_rng(0).integers(0, 2, (batch, *shape), dtype=np.uint8)
+            ms = _median_ms(lambda s=states, p=policy: p._q_values(s), repeats)
+            per = ms / batch
+            print(
+                f"   symmetries={k}, {batch:>3} robots: {ms:8.2f} ms per step, {per:6.3f} ms per"
+                f" robot-step, {per / paper:5.2f}x the paper's {paper:g} ms"
+            )
 
 
 def update_breakdown(config: G2RLConfig, repeats: int) -> dict[int, float]:
@@ -251,6 +269,7 @@ def main() -> None:
     args = parser.parse_args()
     config = G2RLConfig()
     inference(config, args.repeats)
+    symmetric_inference(max(3, args.repeats // 5))
     update_breakdown(config, args.repeats)
     print("   environment:")
     env_profile(config, args.profile_steps)
