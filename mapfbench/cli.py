@@ -1,4 +1,4 @@
-"""The ``mapfbench`` command line: run, solvers, report, compare, render, generate, validate."""
+"""The mapfbench command line: run, solvers, report, compare, paired, render, generate, validate."""
 
 from __future__ import annotations
 
@@ -343,6 +343,103 @@ def compare(
         sys.exit(2)
     click.echo(format_comparison(result, fmt, verbose=verbose), nl=False)
     sys.exit(result.exit_code)
+
+
+@main.command(context_settings=CONTEXT)
+@click.argument(
+    "directories",
+    metavar="RESULTS...",
+    nargs=-1,
+    required=True,
+    type=click.Path(file_okay=False, exists=True, path_type=Path),
+)
+@click.option("--solver", required=True, help="Solver label (A), as in the results.")
+@click.option("--baseline", required=True, help="Solver label to compare against (B).")
+@click.option(
+    "--metric",
+    "metrics",
+    multiple=True,
+    metavar="NAME",
+    help="success or a numeric column of runs.parquet (flowtime, makespan, step_time_ms_mean,"
+    " ...); repeatable [default: success, moving_cost_mean, detour_pct_mean].",
+)
+@click.option(
+    "--confidence",
+    type=click.FloatRange(0, 1, min_open=True, max_open=True),
+    default=0.95,
+    show_default=True,
+    help="Coverage of the confidence intervals.",
+)
+@click.option(
+    "--resamples",
+    type=click.IntRange(min=100),
+    default=10_000,
+    show_default=True,
+    help="Bootstrap resamples.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["text", "markdown", "csv"]),
+    default="text",
+    show_default=True,
+)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write to a file.")
+def paired(
+    directories: tuple[Path, ...],
+    solver: str,
+    baseline: str,
+    metrics: tuple[str, ...],
+    confidence: float,
+    resamples: int,
+    seed: int,
+    fmt: str,
+    out: Path | None,
+) -> None:
+    """Paired comparison of two solvers per scenario, with bootstrap confidence intervals.
+
+    Does A beat B beyond the noise of the instances? Runs of A and B on the same (scenario,
+    instance) are paired (their seeds must agree); per scenario, and pooled over all of
+    them, each metric's mean difference A - B gets a paired percentile bootstrap confidence
+    interval, and the verdict says whether it excludes 0. Success is compared over every
+    pair; cost metrics over the instances both solved, as the paper counts successful runs
+    only. A and B may come from different directories; a label is as in the results or a
+    bare solver name where that is unique.
+
+    Exit status: 0 table written, 2 unusable input (no results, an unknown solver or
+    metric, or pairs made on different instances).
+
+    \b
+    Examples:
+      mapfbench paired results/single --solver g2rl --baseline global-replanning
+      mapfbench paired results/g2rl results/gr --solver g2rl --baseline global-replanning \\
+          --format markdown --out paired.md
+      mapfbench paired results/multi --solver ecbs --baseline hca --metric success \\
+          --metric flowtime --confidence 0.99
+    """
+    from mapfbench.paired import DEFAULT_METRICS, PairedError, format_paired, paired_differences
+
+    try:
+        table = paired_differences(
+            list(directories),
+            solver,
+            baseline,
+            metrics=metrics or DEFAULT_METRICS,
+            confidence=confidence,
+            resamples=resamples,
+            rng=np.random.default_rng(seed),
+        )
+    except (PairedError, OSError) as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    text = format_paired(table, fmt)
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+        click.echo(f"wrote {out}")
+    else:
+        click.echo(text, nl=False)
 
 
 @main.command(context_settings=CONTEXT)
