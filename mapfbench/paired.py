@@ -52,6 +52,8 @@ COLUMNS = (
 )
 """Columns of the table :func:`paired_differences` returns."""
 FORMATS = ("text", "markdown", "csv")
+HEADER_LABEL_CHARS = 24
+"""Longest solver label used as a column header; longer ones are called solver / baseline."""
 MIN_RESAMPLES = 100
 CHUNK_ELEMENTS = 1 << 22
 """Resampled indices drawn at once (32 MiB of int64): bounds the bootstrap's memory."""
@@ -471,15 +473,17 @@ def format_paired(table: pd.DataFrame, fmt: str = "text") -> str:
         out.write(f"## {title}\n\n{how}.\n")
     else:
         out.write(f"{title}\n  {how}.\n")
+    # long labels (a spec with parameters) would make every column wide: the title names them
+    ha, hb = (a, b) if max(len(a), len(b)) <= HEADER_LABEL_CHARS else ("solver", "baseline")
     headers = [
         "scenario",
         "pairs",
-        a,
-        b,
+        ha,
+        hb,
         "difference",
         f"{conf} CI",
-        f"{a} better",
-        f"{b} better",
+        f"{ha} better",
+        f"{hb} better",
         "verdict",
     ]
     for metric, grp in table.groupby("metric", sort=False):

@@ -385,6 +385,15 @@ def test_text_and_markdown_tables(tmp_path):
         format_paired(t, "html")
 
 
+def test_long_labels_head_their_columns_as_solver_and_baseline(tmp_path):
+    long_a, long_b = "g2rl:checkpoint=runs/x/policy.pt,stall_reguide=5", "g2rl:symmetries=1"
+    d = _suite(tmp_path, {"s": [1.0] * 4}, {"s": [1.5] * 4}, a=long_a, b=long_b)
+    md = format_paired(paired_differences(d, long_a, long_b, rng=_rng()), "markdown")
+    assert f"{long_a} (solver) vs {long_b} (baseline)" in md  # the title names both
+    assert "| scenario | pairs | solver | baseline |" in md and "| solver better |" in md
+    assert f"| {long_a} |" not in md
+
+
 def test_cli_prints_a_table_per_metric(tmp_path):
     a = _suite(tmp_path, {"s1": [1.0] * 5, "s2": [1.0] * 5}, {}, name="a", a="g2rl")
     b = _suite(tmp_path, {"s1": [1.2] * 5, "s2": [1.0] * 5}, {}, name="b", a="global-replanning")
