@@ -237,7 +237,7 @@ def _pairs(runs: pd.DataFrame, solver: str, baseline: str) -> pd.DataFrame:
 
 def _success(values: pd.Series) -> np.ndarray:
     """Success as 0/1; a missing value is a failure."""
-    return np.array([bool(v) if not pd.isna(v) else False for v in values], dtype=float)
+    return values.astype(object).fillna(False).astype(bool).to_numpy(dtype=float)
 
 
 def _metric_pairs(merged: pd.DataFrame, metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
