@@ -7,17 +7,15 @@ from typing import ClassVar
 import numpy as np
 
 from baselines.independent import check_seed, solver_rng
+from mapfbench.actions import IDLE, actions_of_moves
 from mapfbench.errors import NoPathError
-from mapfbench.grid import IDLE, Position
+from mapfbench.grid import Position
 from mapfbench.observation import BLOCKED, EMPTY, Observability, Observation
 from mapfbench.problem import Problem
 from mapfbench.search import astar, random_shortest_path
 from mapfbench.solvers import Policy
 
 __all__ = ["GlobalReplanning", "LocalReplanning"]
-
-# Action of a unit move, indexed by (drow + 1) * 3 + (dcol + 1); diagonals never occur.
-_ACTION_OF_DELTA = np.array([IDLE, 0, IDLE, 2, IDLE, 3, IDLE, 1, IDLE], dtype=np.int64)
 
 
 class _Replanning(Policy):
@@ -120,7 +118,7 @@ class _Replanning(Policy):
 
         dr = nxt // w - cur // w
         dc = nxt % w - cur % w
-        actions[move] = _ACTION_OF_DELTA[(dr[move] + 1) * 3 + (dc[move] + 1)]
+        actions[move] = actions_of_moves(np.stack([dr[move], dc[move]], axis=-1))
         self._idx[move] += 1
         self._moved = move
         return actions

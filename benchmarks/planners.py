@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mapfbench.actions import path_actions
 from mapfbench.generators import place_agents, random_map
 from mapfbench.problem import Problem
 from mapfbench.sim import Simulator
@@ -59,12 +60,9 @@ def instance(agents: int, index: int) -> Problem:
 def accepted(problem: Problem, paths: list[list[tuple[int, int]]]) -> bool:
     """True if the simulator executes the plan without a conflict and all agents arrive."""
     sim = Simulator(problem)
-    moves = {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3, (0, 0): 4}
+    arrays = [np.asarray(p, dtype=np.int64) for p in paths]
     for t in range(max(len(p) for p in paths) - 1):
-        acts = [
-            moves[(p[t + 1][0] - p[t][0], p[t + 1][1] - p[t][1])] if t + 1 < len(p) else 4
-            for p in paths
-        ]
+        acts = [path_actions(p, t) for p in arrays]
         sim.step(np.array(acts, dtype=np.int64))
         if sim.step_conflicts:
             return False

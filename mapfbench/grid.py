@@ -9,6 +9,8 @@ import scipy.ndimage
 import scipy.sparse
 import scipy.sparse.csgraph
 
+from mapfbench.actions import ACTION_NAMES, ACTIONS, IDLE, MOVES
+
 __all__ = [
     "ACTIONS",
     "ACTION_NAMES",
@@ -21,15 +23,6 @@ __all__ = [
 
 Position = tuple[int, int]
 """A cell as ``(row, col)``."""
-
-ACTION_NAMES = ("up", "down", "left", "right", "idle")
-"""Action names in the paper's order (section "Problem Description")."""
-
-MOVES = np.array([[-1, 0], [1, 0], [0, -1], [0, 1], [0, 0]], dtype=np.int64)
-"""Displacement ``(drow, dcol)`` of each action, indexed by action id."""
-
-ACTIONS = tuple(range(5))
-IDLE = 4
 
 UNREACHABLE = -1
 """Value of a distance map at blocked or unreachable cells."""

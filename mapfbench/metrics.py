@@ -8,12 +8,11 @@ from typing import Any
 
 import numpy as np
 
+from mapfbench.actions import ACTION_LETTERS, IDLE, MOVES
 from mapfbench.formats import four_connected_lengths
-from mapfbench.grid import IDLE, MOVES
 from mapfbench.problem import Problem
 
 __all__ = [
-    "ACTION_LETTERS",
     "agent_metrics",
     "decode_actions",
     "encode_actions",
@@ -21,11 +20,7 @@ __all__ = [
     "run_metrics",
 ]
 
-ACTION_LETTERS = "udlrw"
-"""MAPF Tracker letters of actions 0..4: ``u`` row - 1, ``d`` row + 1, ``l`` col - 1, ``r`` col + 1,
-``w`` wait."""
-
-_RLE = re.compile(r"(\d*)([udlrw])")
+_RLE = re.compile(rf"(\d*)([{ACTION_LETTERS}])")
 
 
 def encode_actions(actions: np.ndarray | list[int]) -> str:

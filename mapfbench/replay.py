@@ -38,8 +38,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from mapfbench.actions import IDLE, action_of_move
 from mapfbench.errors import MapfbenchError
-from mapfbench.grid import IDLE, Grid
+from mapfbench.grid import Grid
 from mapfbench.metrics import decode_actions, encode_actions, replay_actions
 from mapfbench.results import DYNAMIC_FILE, RUNS_FILE, read_metadata, read_results
 
@@ -80,7 +81,6 @@ GuidanceEvent = tuple[int, "np.ndarray | int"]
 ``(t, k)``: at step ``t`` the first ``k`` cells of the current guidance are removed."""
 
 _EVENT = re.compile(r"^(\d+)(?:@(?:(-?\d+),(-?\d+):([udlrw0-9]*))?|\+(\d+))$")
-_DELTA_ACTION = {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3}
 
 
 def encode_guidance(events: Sequence[GuidanceEvent]) -> str:
@@ -124,8 +124,8 @@ def encode_guidance(events: Sequence[GuidanceEvent]) -> str:
             continue
         codes = []
         for a, b in itertools.pairwise(path):
-            code = _DELTA_ACTION.get((int(b[0] - a[0]), int(b[1] - a[1])))
-            if code is None:
+            code = action_of_move(int(b[0] - a[0]), int(b[1] - a[1]))
+            if code is None or code == IDLE:
                 raise ValueError(f"step {t}: guidance jumps from {tuple(a)} to {tuple(b)}")
             codes.append(code)
         out.append(f"{t}@{int(path[0, 0])},{int(path[0, 1])}:{encode_actions(codes)}")

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from mapfbench import __version__
+from mapfbench.actions import IDLE, actions_of_moves, path_actions
 from mapfbench.formats import four_connected_lengths
 from mapfbench.metrics import agent_metrics, encode_actions, run_metrics
 from mapfbench.problem import Problem
@@ -135,16 +136,9 @@ def _check_paths(problem: Problem, paths: object) -> list[np.ndarray]:
     return out
 
 
-def _path_actions(path: np.ndarray, t: int) -> int:
-    if t + 1 >= len(path):
-        return 4
-    d = path[t + 1] - path[t]
-    return {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3}.get((int(d[0]), int(d[1])), 4)
-
-
 def _chosen(sim: Simulator, actions: np.ndarray) -> np.ndarray:
     """The actions that count this step: those of active agents, Idle for the others."""
-    return np.where(sim.active, actions, 4).astype(np.int8)
+    return np.where(sim.active, actions, IDLE).astype(np.int8)
 
 
 def _execute_plan(
@@ -154,7 +148,7 @@ def _execute_plan(
     horizon = max(len(p) for p in paths) - 1
     while not sim.done and sim.t < horizon:
         t = sim.t
-        actions = np.array([_path_actions(p, t) for p in paths], dtype=np.int64)
+        actions = np.array([path_actions(p, t) for p in paths], dtype=np.int64)
         chosen.append(_chosen(sim, actions))
         sim.step(actions)
         if sim.step_conflicts:
@@ -186,7 +180,7 @@ def _execute_policy(
                 f"act() returned {arr.dtype} array of shape {arr.shape}, expected ({n},) ints",
                 per_agent_ms,
             )
-        if ((arr < 0) | (arr > 4))[sim.active].any():
+        if ((arr < 0) | (arr > IDLE))[sim.active].any():
             return "error", "act() returned an action outside 0..4", per_agent_ms
         chosen.append(_chosen(sim, arr))
         sim.step(arr)
@@ -283,7 +277,7 @@ def run_job(job: Job) -> JobResult:
         for a, acts in zip(agents, intended, strict=True):
             # chosen (not executed) actions: replaying them through the simulator reproduces
             # the run exactly, dynamic obstacles included (mapfbench.replay)
-            moved = np.nonzero(acts != 4)[0]
+            moved = np.nonzero(acts != IDLE)[0]
             a["intended"] = encode_actions(acts[: int(moved[-1]) + 1] if len(moved) else acts[:0])
         if row["status"] != "ok":
             row["success"] = False
@@ -298,9 +292,7 @@ def run_job(job: Job) -> JobResult:
     traj = sim.dynamic_trajectory() if job.record_dynamic else None
     if traj is not None and traj.shape[1] > 0:
         delta = np.diff(traj, axis=0)
-        codes = np.full(delta.shape[:2], 4, dtype=np.int64)
-        for action, (dr, dc) in enumerate(((-1, 0), (1, 0), (0, -1), (0, 1))):
-            codes[(delta[..., 0] == dr) & (delta[..., 1] == dc)] = action
+        codes = actions_of_moves(delta)
         for j in range(traj.shape[1]):
             dynamic.append(
                 {
