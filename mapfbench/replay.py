@@ -381,25 +381,14 @@ def load_replay(
         If the run is missing, has no recorded paths (for example ``invalid_plan``), its
         suite cannot be found or no longer builds the recorded instance.
     """
-    from mapfbench.sim import Simulator
-
     d = Path(directory)
     try:
         runs, agents = read_results(d)
     except FileNotFoundError as exc:
         raise ReplayError(str(exc)) from None
     run = _pick_run(runs, scenario, instance, solver)
-    key = (scenario, instance, solver)
     label = f"{scenario}#{instance} x {solver}"
-    sel = (
-        agents[
-            (agents["scenario"] == scenario)
-            & (agents["instance"] == instance)
-            & (agents["solver"] == solver)
-        ].sort_values("agent")
-        if not agents.empty
-        else agents
-    )
+    sel = _run_agents(agents, scenario, instance, solver)
     steps_val = run.get("steps")
     if sel.empty or steps_val is None or pd.isna(steps_val):
         msg = f": {run['message']}" if run.get("message") else ""
@@ -417,43 +406,23 @@ def load_replay(
         )
     n = len(sel)
     executed = _agent_paths(sel, steps, "actions")
-    chosen = executed
     has_intended = INTENDED_COLUMN in sel and sel[INTENDED_COLUMN].notna().all()
-    if has_intended:
-        chosen = _agent_paths(sel, steps, INTENDED_COLUMN)
-
+    chosen = _agent_paths(sel, steps, INTENDED_COLUMN) if has_intended else executed
     positions = np.empty((steps + 1, n, 2), dtype=np.int64)
     for i in range(n):
-        cells = replay_actions(tuple(starts[i]), executed[i])
-        positions[:, i] = cells
+        positions[:, i] = replay_actions(tuple(starts[i]), executed[i])
 
-    sim = Simulator(problem, record_dynamic=True)
-    in_world = np.ones((steps + 1, n), dtype=bool)
-    in_world[0] = sim.in_world
-    diverged: int | None = None
-    for t in range(steps):
-        sim.step(chosen[:, t])
-        in_world[t + 1] = sim.in_world
-        if diverged is None and not np.array_equal(sim.positions, positions[t + 1]):
-            diverged = t
-    sim_dyn = sim.dynamic_trajectory()
-    assert sim_dyn is not None
-    if sim_dyn.shape[0] < steps + 1:  # no obstacles: an empty (t+1, 0, 2) array
-        sim_dyn = np.zeros((steps + 1, 0, 2), dtype=np.int64)
-
-    recorded = _recorded_dynamic(d, key, steps)
-    exact = True
-    approximate_from: int | None = None
-    source = "simulator"
+    in_world, diverged, sim_dyn = _simulate(problem, chosen, positions)
+    recorded = _recorded_dynamic(d, (scenario, instance, solver), steps)
     if recorded is not None:
-        source = DYNAMIC_FILE
-        dynamic = recorded
+        source, dynamic, approximate_from = DYNAMIC_FILE, recorded, None
         if recorded.shape != sim_dyn.shape or not np.array_equal(recorded, sim_dyn):
             notes.append(
                 f"the simulator's obstacles differ from {DYNAMIC_FILE}; drew the recording"
             )
     else:
-        dynamic = sim_dyn
+        source, dynamic = "simulator", sim_dyn
+        approximate_from = None
         if problem.dynamic_count > 0:
             hit = sel["collisions"].to_numpy(np.int64) > 0
             doubt = (
@@ -461,33 +430,13 @@ def load_replay(
                 if has_intended
                 else _ambiguous_steps(dynamic, positions, in_world, executed, hit)
             )
-            firsts = [doubt[0] + 1] if doubt else []
-            if diverged is not None:
-                firsts.append(diverged + 1)
-            if firsts:
-                exact = False
-                approximate_from = min(firsts)
-                why = (
-                    f"the simulator blocks agents off their recorded paths at step {diverged}"
-                    if diverged is not None
-                    else "a move was rolled back next to an obstacle"
-                )
-                notes.append(
-                    f"obstacles may differ from the run from step {approximate_from} on ({why}); "
-                    "rerun with --record-dynamic for an exact replay"
-                )
+            approximate_from = _first_doubt(doubt, diverged, notes)
+    exact = approximate_from is None
 
-    reached = sel["reached"].astype(bool).to_numpy()
-    arrival = pd.to_numeric(sel["arrival_step"], errors="coerce").fillna(-1).to_numpy(np.int64)
-    ts = np.arange(steps + 1)[:, None]
-    if problem.at_goal == "disappear":
-        arrived = reached[None, :] & (ts >= arrival[None, :])
-        present = ~arrived | (ts == arrival[None, :])  # shown on its goal at arrival
-    else:
-        arrived = np.all(positions == goals[None, :, :], axis=2)
-        present = np.ones_like(arrived)
+    arrived, present = _arrivals(sel, problem.at_goal, positions, goals)
     failed = sel["failed"].astype(bool).to_numpy() if "failed" in sel else np.zeros(n, bool)
     if failed.any():
+        ts = np.arange(steps + 1)[:, None]
         if diverged is None:
             gone = ~in_world & failed[None, :]
         else:  # last recorded move + 1: the earliest the agent can have failed
@@ -498,7 +447,6 @@ def load_replay(
             approximate_from = diverged + 1 if approximate_from is None else approximate_from
         present &= ~gone
 
-    guidance = _guidance(run, sel, n)
     return Replay(
         scenario=scenario,
         instance=instance,
@@ -512,12 +460,86 @@ def load_replay(
         present=present,
         arrived=arrived,
         dynamic=dynamic,
-        guidance=guidance,
+        guidance=_guidance(run, sel, n),
         source=source,
         exact=exact,
         approximate_from=approximate_from,
         notes=tuple(notes),
     )
+
+
+def _run_agents(agents: pd.DataFrame, scenario: str, instance: int, solver: str) -> pd.DataFrame:
+    """The agent rows of one run, in agent order."""
+    if agents.empty:
+        return agents
+    return agents[
+        (agents["scenario"] == scenario)
+        & (agents["instance"] == instance)
+        & (agents["solver"] == solver)
+    ].sort_values("agent")
+
+
+def _simulate(
+    problem: Any, chosen: np.ndarray, positions: np.ndarray
+) -> tuple[np.ndarray, int | None, np.ndarray]:
+    """Step the chosen actions through the simulator.
+
+    Returns whether each agent is in the world at each step, the first step whose agent
+    cells differ from ``positions`` (None if none) and the simulator's obstacle cells.
+    """
+    from mapfbench.sim import Simulator
+
+    steps, n = positions.shape[0] - 1, positions.shape[1]
+    sim = Simulator(problem, record_dynamic=True)
+    in_world = np.ones((steps + 1, n), dtype=bool)
+    in_world[0] = sim.in_world
+    diverged: int | None = None
+    for t in range(steps):
+        sim.step(chosen[:, t])
+        in_world[t + 1] = sim.in_world
+        if diverged is None and not np.array_equal(sim.positions, positions[t + 1]):
+            diverged = t
+    sim_dyn = sim.dynamic_trajectory()
+    assert sim_dyn is not None
+    if sim_dyn.shape[0] < steps + 1:  # no obstacles: an empty (t+1, 0, 2) array
+        sim_dyn = np.zeros((steps + 1, 0, 2), dtype=np.int64)
+    return in_world, diverged, sim_dyn
+
+
+def _first_doubt(doubt: list[int], diverged: int | None, notes: list[str]) -> int | None:
+    """The first frame whose obstacles may differ from the run, noted in ``notes``."""
+    firsts = [doubt[0] + 1] if doubt else []
+    if diverged is not None:
+        firsts.append(diverged + 1)
+    if not firsts:
+        return None
+    first = min(firsts)
+    why = (
+        f"the simulator blocks agents off their recorded paths at step {diverged}"
+        if diverged is not None
+        else "a move was rolled back next to an obstacle"
+    )
+    notes.append(
+        f"obstacles may differ from the run from step {first} on ({why}); "
+        "rerun with --record-dynamic for an exact replay"
+    )
+    return first
+
+
+def _arrivals(
+    agents: pd.DataFrame, at_goal: str, positions: np.ndarray, goals: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per step and agent: whether it counts as arrived, and whether it is drawn."""
+    reached = agents["reached"].astype(bool).to_numpy()
+    arrival = pd.to_numeric(agents["arrival_step"], errors="coerce").fillna(-1).to_numpy(np.int64)
+    ts = np.arange(positions.shape[0])[:, None]
+    if at_goal == "disappear":
+        arrived = reached[None, :] & (ts >= arrival[None, :])
+        present = ~arrived | (ts == arrival[None, :])  # shown on its goal at arrival
+    else:
+        arrived = np.all(positions == goals[None, :, :], axis=2)
+        present = np.ones_like(arrived)
+    return arrived, present
 
 
 def _guidance(run: pd.Series, agents: pd.DataFrame, n: int) -> list[list[GuidanceEvent]] | None:
