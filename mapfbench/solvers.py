@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import difflib
 import inspect
+import re
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -61,7 +62,7 @@ class Solver:
 
 
 class Planner(Solver):
-    """Sees the whole problem up front and returns one path per agent (DESIGN §4)."""
+    """Sees the whole problem up front and returns one path per agent (docs/semantics.md)."""
 
     kind: ClassVar[SolverKind] = "planner"
     handles_dynamic: ClassVar[bool] = False
@@ -82,7 +83,7 @@ class Planner(Solver):
 
 
 class Policy(Solver):
-    """Chooses every agent's action each step from what it may observe (DESIGN §4)."""
+    """Chooses every agent's action each step from what it may observe (docs/semantics.md)."""
 
     kind: ClassVar[SolverKind] = "policy"
     radius: int | None = None
@@ -129,6 +130,13 @@ class SolverInfo:
         return self.factory.observability
 
     @property
+    def description(self) -> str:
+        """The first sentence of the solver class's docstring."""
+        doc = (inspect.getdoc(self.factory) or "").strip()
+        first = " ".join(doc.split("\n\n")[0].split())
+        return _SENTENCE_END.split(first, maxsplit=1)[0]
+
+    @property
     def parameters(self) -> dict[str, Parameter]:
         sig = inspect.signature(self.factory.__init__)
         hints = _type_hints(self.factory.__init__)
@@ -156,6 +164,9 @@ def _type_hints(fn: Callable[..., Any]) -> dict[str, type]:
             out[k] = v
     return out
 
+
+# a full stop that ends a sentence, not "et al." or "e.g."
+_SENTENCE_END = re.compile(r"(?<!\bal)(?<!\be\.g)(?<!\bi\.e)(?<=\.)\s+(?=[A-Z(])")
 
 _REGISTERED: dict[str, SolverInfo] = {}
 
@@ -302,6 +313,8 @@ def parse_spec(text: str | Mapping[str, Any]) -> SolverSpec:
             key, eq, value = item.partition("=")
             if not eq or not key.strip():
                 raise SolverError(f"solver spec {text!r}: expected key=value, got {item!r}")
+            if key.strip() in raw_params:
+                raise SolverError(f"solver spec {text!r}: parameter {key.strip()!r} given twice")
             raw_params[key.strip()] = value.strip()
     name = name.strip()
     if not name:
@@ -320,14 +333,23 @@ def parse_spec(text: str | Mapping[str, Any]) -> SolverSpec:
 
 
 def make(spec: SolverSpec | str) -> Solver:
-    """Instantiate a solver from a spec."""
+    """Instantiate a solver from a spec.
+
+    Raises
+    ------
+    SolverError
+        If the constructor rejects a parameter value (a ``TypeError`` or ``ValueError`` of
+        the solver's own checks, such as a suboptimality below 1 or a missing checkpoint),
+        in one line naming the spec.
+    """
     if isinstance(spec, str):
         spec = parse_spec(spec)
     info = get(spec.name)
     try:
         return info.factory(**spec.kwargs())
-    except TypeError as exc:
-        raise SolverError(f"solver {spec.label!r}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise SolverError(f"solver {spec.label!r}: {why}") from None
 
 
 def clear_cache() -> None:

@@ -158,7 +158,7 @@ def run(
 
 @click.command(context_settings=CONTEXT)
 def solvers() -> None:
-    """List registered solvers with kind, observability and parameters.
+    """List registered solvers: kind, what a policy sees, description and parameters.
 
     \b
     Example:
@@ -174,13 +174,20 @@ def solvers() -> None:
     if not infos:
         click.echo("no solvers registered")
         return
-    width = max(len(n) for n in infos)
-    for name, info in infos.items():
-        obs = info.observability if info.kind == "policy" else "-"
-        params = ", ".join(
-            f"{p.name}: {p.type.__name__} = {p.default!r}" for p in info.parameters.values()
-        )
-        click.echo(f"{name:<{width}}  {info.kind:<7}  {obs:<6}  {params or '(no parameters)'}")
+    header = ("solver", "kind", "sees", "description")
+    rows = [
+        (name, info.kind, info.observability if info.kind == "policy" else "all", info.description)
+        for name, info in infos.items()
+    ]
+    widths = [max(len(r[k]) for r in [header, *rows]) for k in range(3)]
+    for row in [header, *rows]:
+        click.echo("  ".join([*(f"{v:<{w}}" for v, w in zip(row, widths, strict=False)), row[3]]))
+        info = infos.get(row[0])
+        if info is not None and row is not header:
+            params = ", ".join(
+                f"{p.name}: {p.type.__name__} = {p.default!r}" for p in info.parameters.values()
+            )
+            click.echo(" " * (widths[0] + 2) + f"parameters: {params or '(none)'}")
 
 
 @click.command(context_settings=CONTEXT)

@@ -76,13 +76,17 @@ def test_run_with_a_broken_suite_names_file_and_line(tmp_path):
     assert f"{bad}:6" in res.output and "instances" in res.output
 
 
-def test_solvers_lists_kind_observability_and_parameters():
+def test_solvers_lists_kind_observability_description_and_parameters():
     res = _invoke("solvers")
     assert res.exit_code == 0, res.output
-    lines = {ln.split()[0]: ln for ln in res.output.splitlines() if ln.strip()}
-    assert "planner" in lines["astar"]
-    assert "policy" in lines["local-replanning"] and "local" in lines["local-replanning"]
-    assert "fov: int = 15" in lines["local-replanning"]
+    out = res.output.splitlines()
+    assert out[0].split() == ["solver", "kind", "sees", "description"]
+    lines = {ln.split()[0]: (ln, out[k + 1]) for k, ln in enumerate(out) if not ln[:1].isspace()}
+    assert "planner" in lines["astar"][0]
+    row, params = lines["local-replanning"]
+    assert row.split()[1:3] == ["policy", "local"]
+    assert "re-planning" in row.lower()  # the class docstring's first line
+    assert params.strip().startswith("parameters:") and "fov: int = 15" in params
 
 
 def test_validate_accepts_the_shipped_suites():

@@ -74,6 +74,36 @@ def test_malformed_spec_item():
         parse_spec("test-tunable:depth")
 
 
+def test_a_parameter_given_twice_is_an_error():
+    with pytest.raises(SolverError, match="'depth' given twice"):
+        parse_spec("test-tunable:depth=1,depth=2")
+
+
+@register("test-checked")
+class Checked(Policy):
+    """A policy whose constructor checks its value.
+
+    More text that is not the description.
+    """
+
+    observability = "global"
+
+    def __init__(self, *, w: float = 1.5):
+        if w < 1:
+            raise ValueError(f"w must be at least 1, got {w}\n(second line)")
+
+
+def test_a_value_the_constructor_rejects_is_one_line_naming_the_spec():
+    with pytest.raises(SolverError) as caught:
+        reg.make("test-checked:w=0.5")
+    assert str(caught.value) == "solver 'test-checked:w=0.5': w must be at least 1, got 0.5"
+
+
+def test_description_is_the_docstrings_first_sentence():
+    assert reg.get("test-checked").description == "A policy whose constructor checks its value."
+    assert reg.get("cbs").description.startswith("Optimal conflict-based search (Sharon et al.")
+
+
 def test_register_rejects_non_solvers():
     with pytest.raises(TypeError):
         register("nope")(object)  # type: ignore[type-var]
