@@ -16,12 +16,15 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from mapfbench.errors import MapfbenchError
+
 __all__ = [
     "AGENTS_FILE",
     "DYNAMIC_FILE",
     "RUNS_FILE",
     "RUN_KEY",
     "ResultWriter",
+    "ResultsError",
     "done_keys",
     "has_results",
     "provenance",
@@ -81,15 +84,52 @@ def _write_table(df: pd.DataFrame, path: Path, meta: dict[str, Any]) -> None:
     os.replace(tmp, path)  # atomic: a reader never sees half a file
 
 
+class ResultsError(MapfbenchError, ValueError):
+    """A results file that cannot be read, or that is not mapfbench's."""
+
+
+def _unreadable(path: Path, exc: Exception) -> ResultsError:
+    why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return ResultsError(f"{path}: not a readable Parquet file ({why})")
+
+
 def read_metadata(path: str | Path) -> dict[str, Any]:
-    """The provenance stored in a results Parquet file's schema metadata."""
-    schema = pq.read_schema(path)
+    """The provenance stored in a results Parquet file's schema metadata.
+
+    Raises
+    ------
+    ResultsError
+        If the file is not a readable Parquet file or its provenance is not JSON.
+    """
+    try:
+        schema = pq.read_schema(path)
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, pa.ArrowException) as exc:
+        raise _unreadable(Path(path), exc) from None
     raw = (schema.metadata or {}).get(METADATA_KEY)
-    return json.loads(raw) if raw else {}
+    try:
+        return json.loads(raw) if raw else {}
+    except ValueError:
+        raise ResultsError(f"{path}: its provenance metadata is not JSON") from None
 
 
-def _read_many(paths: Iterable[Path]) -> pd.DataFrame:
-    frames = [pd.read_parquet(p) for p in paths]
+def _read_one(path: Path, key: Iterable[str]) -> pd.DataFrame:
+    try:
+        df = pd.read_parquet(path)
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, pa.ArrowException) as exc:
+        raise _unreadable(path, exc) from None
+    missing = [k for k in key if k not in df.columns]
+    if len(df.columns) and missing:
+        raise ResultsError(f"{path}: not mapfbench results (no column {missing[0]!r})")
+    return df
+
+
+def _read_many(paths: Iterable[Path], key: Iterable[str]) -> pd.DataFrame:
+    key = tuple(key)
+    frames = [_read_one(p, key) for p in paths]
     frames = [f for f in frames if len(f.columns)]
     if not frames:
         return pd.DataFrame()
@@ -113,13 +153,19 @@ def read_results(directory: str | Path) -> tuple[pd.DataFrame, pd.DataFrame]:
     ------
     FileNotFoundError
         If the directory holds no results.
+    ResultsError
+        If a file is truncated, not Parquet, or lacks the columns that key a run.
     """
     d = Path(directory)
     if not has_results(d):
         raise FileNotFoundError(f"{d}: no {RUNS_FILE} (and no partial results) found")
-    runs = _read_many([*_existing(d / RUNS_FILE), *sorted((d / PARTS_DIR).glob("*-runs.parquet"))])
+    runs = _read_many(
+        [*_existing(d / RUNS_FILE), *sorted((d / PARTS_DIR).glob("*-runs.parquet"))],
+        [*RUN_KEY, "status"],
+    )
     agents = _read_many(
-        [*_existing(d / AGENTS_FILE), *sorted((d / PARTS_DIR).glob("*-agents.parquet"))]
+        [*_existing(d / AGENTS_FILE), *sorted((d / PARTS_DIR).glob("*-agents.parquet"))],
+        [*RUN_KEY, "agent"],
     )
     return _dedup(runs, list(RUN_KEY)), _dedup(agents, [*RUN_KEY, "agent"])
 
