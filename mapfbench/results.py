@@ -265,7 +265,8 @@ class ResultWriter:
         if runs is None or agents is None:
             runs, agents = pd.DataFrame(columns=list(RUN_KEY)), pd.DataFrame()
         dyn = _read_many(
-            [*_existing(self.dir / DYNAMIC_FILE), *sorted(parts.glob("*-dynamic.parquet"))]
+            [*_existing(self.dir / DYNAMIC_FILE), *sorted(parts.glob("*-dynamic.parquet"))],
+            [*RUN_KEY, "obstacle"],
         )
         _write_table(runs, self.dir / RUNS_FILE, self.metadata)
         _write_table(agents, self.dir / AGENTS_FILE, self.metadata)
