@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from mapfbench.cli.params import CONTEXT
+from mapfbench.cli.params import CONTEXT, NewFile
 from mapfbench.errors import MapfbenchError
 
 __all__ = ["compare", "paired", "render", "report"]
@@ -28,7 +28,7 @@ __all__ = ["compare", "paired", "render", "report"]
     default="markdown",
     show_default=True,
 )
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write to a file.")
+@click.option("--out", type=NewFile(), help="Write to a file.")
 @click.option(
     "--figures",
     "figures_dir",
@@ -182,7 +182,7 @@ def compare(
     default="text",
     show_default=True,
 )
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write to a file.")
+@click.option("--out", type=NewFile(), help="Write to a file.")
 def paired(
     directories: tuple[Path, ...],
     solver: str,
@@ -247,7 +247,7 @@ def paired(
 @click.option(
     "--out",
     required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=NewFile(),
     help="FILE.gif (needs Pillow, in the [plot] extra) or FILE.svg (SMIL animation).",
 )
 @click.option(

@@ -9,11 +9,26 @@ from pathlib import Path
 import click
 import numpy as np
 
-from mapfbench.cli.params import CONTEXT, parse_solvers, positive
+from mapfbench.cli.params import (
+    CONTEXT,
+    FileStem,
+    NewDirectory,
+    Seconds,
+    parse_solvers,
+    positive,
+)
 from mapfbench.errors import FormatError, MapfbenchError
 from mapfbench.solvers import SolverSpec
 
 __all__ = ["generate", "run", "solvers", "validate"]
+
+
+def _make_directory(path: Path) -> None:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise click.ClickException(f"{path}: cannot create the directory ({why})") from None
 
 
 @click.command(context_settings=CONTEXT)
@@ -27,7 +42,7 @@ __all__ = ["generate", "run", "solvers", "validate"]
 @click.option(
     "--out",
     required=True,
-    type=click.Path(file_okay=False, path_type=Path),
+    type=NewDirectory(),
     help="Results directory (runs.parquet, agents.parquet).",
 )
 @click.option(
@@ -67,11 +82,11 @@ __all__ = ["generate", "run", "solvers", "validate"]
     callback=positive,
     help="Run only the first N instances of each scenario.",
 )
-@click.option("--seed", type=int, default=None, help="Override the suite seed.")
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the suite seed.")
 @click.option("--resume", is_flag=True, help="Skip runs already in --out.")
 @click.option(
     "--time-limit",
-    type=click.FloatRange(min=0, min_open=True),
+    type=Seconds(),
     default=None,
     help="Seconds per job (instance x solver), overriding the suite's.",
 )
@@ -116,6 +131,7 @@ def run(
         suite = load_suite(suite_path, seed=seed)
     except (MapfbenchError, OSError) as exc:
         raise click.ClickException(str(exc)) from None
+    _make_directory(out)
     total = len(plan_jobs(suite, solvers or None, limit=limit))
     bar = tqdm(total=total, unit="run", disable=quiet, file=sys.stderr, dynamic_ncols=True)
 
@@ -219,11 +235,13 @@ def solvers() -> None:
     default=None,
     help="Exact start-goal Manhattan distance.",
 )
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--name", default=None, help="File stem [default: FAMILY-HxW-sSEED].")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option(
+    "--name", type=FileStem(), default=None, help="File stem [default: FAMILY-HxW-sSEED]."
+)
 @click.option(
     "--out-dir",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=NewDirectory(),
     default=Path("."),
     show_default=True,
 )
@@ -250,12 +268,17 @@ def generate(
       mapfbench generate --family random --height 100 --width 100 --out-dir maps
       mapfbench generate --family regular --agents 32 --instances 100 --seed 1 --out-dir maps
     """
+    from mapfbench.footprint import FootprintError, check_fits, grid_bytes
     from mapfbench.formats import write_map, write_scen
     from mapfbench.generators import generate_map, place_agents
     from mapfbench.problem import stream_rng
 
     stem = name or f"{family}-{height}x{width}-s{seed}"
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        check_fits(f"a {height} x {width} map", grid_bytes(height, width))
+    except FootprintError as exc:
+        raise click.ClickException(str(exc)) from None
+    _make_directory(out_dir)
     try:
         grid = generate_map(family, height, width, static_density, stream_rng(seed, "map"))
     except ValueError as exc:
