@@ -4,14 +4,14 @@ Usage::
 
     python scripts/obstacle_ties.py SUITE OUT SCENARIO[,SCENARIO...] SOLVER[;SOLVER...]
 
-An experiment, not a world of the benchmark: DESIGN §2 has each obstacle follow a shortest
-path from its start to its goal that avoids the other obstacles' starts, and
-:func:`mapfbench.dynamic._trajectories` takes the one breadth-first search order gives (on a
-free map an L: one leg along its start's column or row, then the other). Here every tie
-between shortest paths is broken uniformly at random instead (a staircase on a free map),
-everything else unchanged, to see whether the L-shaped paths are what makes our obstacles
-queue. One worker process, since the replacement lives in this process only; about 9
-minutes for global re-planning on the six random and free groups of
+An experiment, not a world of the benchmark: each obstacle follows a shortest path from its
+start to its goal that avoids the other obstacles' starts (docs/semantics.md, "Dynamic
+obstacles"), and :func:`mapfbench.dynamic._trajectories` takes the one breadth-first search
+order gives (on a free map an L: one leg along its start's column or row, then the other).
+Here every tie between shortest paths is broken uniformly at random instead (a staircase
+on a free map), everything else unchanged, to see whether the L-shaped paths are what makes
+our obstacles queue. One worker process, since the replacement lives in this process only;
+about 9 minutes for global re-planning on the six random and free groups of
 ``scenarios/paper/single.toml``.
 """
 

@@ -6,7 +6,8 @@ Usage::
     python scripts/paper_tables.py unseen results/unseen
     python scripts/paper_tables.py multi results/multi
 
-The paper's figures come from ``../shared/paper-results/`` (or ``--paper DIR``).
+The paper's figures come from ``scenarios/paper/published/`` of this repository (or
+``--paper DIR``); its README says which table each file holds.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from mapfbench.report import summarize
 
 __all__ = ["main"]
 
-PAPER = Path(__file__).resolve().parents[2] / "shared" / "paper-results"
+# the repository root is the parent of scripts/
+PAPER = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "published"
 
 
 def _ours(dirs: list[str]) -> pd.DataFrame:
@@ -126,7 +128,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("table", choices=["single", "unseen", "multi"])
     parser.add_argument("results", nargs="+", help="results directories (mapfbench run --out)")
-    parser.add_argument("--paper", type=Path, default=PAPER, help="paper-results directory")
+    parser.add_argument(
+        "--paper",
+        type=Path,
+        default=PAPER,
+        help="directory of the paper's published figures (default: %(default)s)",
+    )
     args = parser.parse_args()
     print(
         {"single": single, "unseen": unseen, "multi": multi}[args.table](args.results, args.paper)
