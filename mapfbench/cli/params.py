@@ -18,6 +18,7 @@ __all__ = [
     "NewDirectory",
     "NewFile",
     "Seconds",
+    "make_directory",
     "parse_solvers",
     "positive",
 ]
@@ -60,17 +61,39 @@ class Seconds(click.ParamType):
         return x
 
 
+def _writable_base(path: Path) -> str | None:
+    """Why ``path`` cannot be made as a directory, or None: its first existing ancestor must
+    be a directory we may write in."""
+    base = path.absolute()
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        return f"{base} is not a directory"
+    if not os.access(base, os.W_OK | os.X_OK):
+        return f"cannot write in {base}"
+    return None
+
+
+def make_directory(path: Path) -> None:
+    """Create ``path`` and its parents, or fail with one line naming it."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise click.ClickException(f"{path}: cannot create the directory ({why})") from None
+
+
 class NewFile(click.Path):
-    """A file to write, in a directory that exists."""
+    """A file to write; missing parent directories are created when it is written."""
 
     def __init__(self) -> None:
         super().__init__(dir_okay=False, path_type=Path)
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None):
         path = Path(os.fsdecode(super().convert(value, param, ctx)))
-        parent = path.parent
-        if not parent.is_dir():
-            self.fail(f"{path}: directory {parent} does not exist", param, ctx)
+        why = _writable_base(path.parent)
+        if why:
+            self.fail(f"{path}: {why}", param, ctx)
         return path
 
 
@@ -82,13 +105,9 @@ class NewDirectory(click.Path):
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None):
         path = Path(os.fsdecode(super().convert(value, param, ctx)))
-        base = path.absolute()
-        while not base.exists():
-            base = base.parent
-        if not base.is_dir():
-            self.fail(f"{path}: {base} is not a directory", param, ctx)
-        if not os.access(base, os.W_OK | os.X_OK):
-            self.fail(f"{path}: cannot write in {base}", param, ctx)
+        why = _writable_base(path)
+        if why:
+            self.fail(f"{path}: {why}", param, ctx)
         return path
 
 

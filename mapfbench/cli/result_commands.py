@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from mapfbench.cli.params import CONTEXT, NewFile
+from mapfbench.cli.params import CONTEXT, NewFile, make_directory
 from mapfbench.errors import MapfbenchError
 
 __all__ = ["compare", "paired", "render", "report"]
@@ -317,6 +317,7 @@ def render(
 
     if out.suffix.lower() not in (".gif", ".svg"):
         raise click.BadParameter(f"{out}: write a .gif or an .svg", param_hint="--out")
+    make_directory(out.parent)
     try:
         rep = load_replay(directory, scenario, instance, solver, suite=suite_file)
     except (ReplayError, MapfbenchError, OSError) as exc:

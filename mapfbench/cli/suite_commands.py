@@ -14,6 +14,7 @@ from mapfbench.cli.params import (
     FileStem,
     NewDirectory,
     Seconds,
+    make_directory,
     parse_solvers,
     positive,
 )
@@ -21,14 +22,6 @@ from mapfbench.errors import FormatError, MapfbenchError
 from mapfbench.solvers import SolverSpec
 
 __all__ = ["generate", "run", "solvers", "validate"]
-
-
-def _make_directory(path: Path) -> None:
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        why = exc.strerror or type(exc).__name__
-        raise click.ClickException(f"{path}: cannot create the directory ({why})") from None
 
 
 @click.command(context_settings=CONTEXT)
@@ -131,7 +124,7 @@ def run(
         suite = load_suite(suite_path, seed=seed)
     except (MapfbenchError, OSError) as exc:
         raise click.ClickException(str(exc)) from None
-    _make_directory(out)
+    make_directory(out)
     total = len(plan_jobs(suite, solvers or None, limit=limit))
     bar = tqdm(total=total, unit="run", disable=quiet, file=sys.stderr, dynamic_ncols=True)
 
@@ -278,7 +271,7 @@ def generate(
         check_fits(f"a {height} x {width} map", grid_bytes(height, width))
     except FootprintError as exc:
         raise click.ClickException(str(exc)) from None
-    _make_directory(out_dir)
+    make_directory(out_dir)
     try:
         grid = generate_map(family, height, width, static_density, stream_rng(seed, "map"))
     except ValueError as exc:

@@ -42,7 +42,23 @@ def test_run_into_a_directory_that_cannot_be_made_is_one_line(tmp_path):
     assert "Traceback" not in res.output and "/proc/mapfbench-nope" in res.output
 
 
-def test_render_into_a_missing_directory_is_refused_before_loading(tmp_path):
+def test_render_under_a_file_is_refused_before_loading(tmp_path):
+    (tmp_path / "file").write_text("")
+    res = _invoke(
+        "render",
+        str(tmp_path),
+        "--scenario",
+        "x",
+        "--solver",
+        "y",
+        "--out",
+        str(tmp_path / "file" / "x.svg"),
+    )
+    assert res.exit_code == 2, res.output
+    assert "is not a directory" in res.output and "Traceback" not in res.output
+
+
+def test_render_creates_a_missing_directory_then_reads_the_results(tmp_path):
     res = _invoke(
         "render",
         str(tmp_path),
@@ -53,8 +69,8 @@ def test_render_into_a_missing_directory_is_refused_before_loading(tmp_path):
         "--out",
         str(tmp_path / "nodir" / "x.svg"),
     )
-    assert res.exit_code == 2, res.output
-    assert "does not exist" in res.output and "nodir" in res.output
+    assert res.exit_code == 1, res.output  # the directory holds no results: one line
+    assert "no runs.parquet" in res.output and (tmp_path / "nodir").is_dir()
 
 
 def test_generate_refuses_a_map_larger_than_memory_with_the_estimate(tmp_path):
