@@ -24,6 +24,7 @@ from mapfbench.scenario import (
     load_suite,
     map_seed,
 )
+from mapfbench.scenario.locate import Locator
 from mapfbench.solvers import Planner, Policy
 
 REPO = Path(__file__).resolve().parents[2]
@@ -649,7 +650,7 @@ def test_locator_handles_dotted_keys_and_inline_tables():
         max_steps = 3
         """
     )
-    loc = scn._Locator(text)
+    loc = Locator(text)
     assert loc.line(("suite", "name")) == 2
     assert loc.line(("scenario", 0)) == 4
     assert loc.line(("scenario", 0, "map", "generator")) == 6

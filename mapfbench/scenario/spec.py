@@ -1,0 +1,135 @@
+"""Frozen records of a validated suite file: its map, agent, dynamic and scenario tables."""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from mapfbench.problem import AtGoal, CollisionMode
+from mapfbench.solvers import SolverSpec
+
+__all__ = [
+    "AT_GOAL_MODES",
+    "COLLISION_MODES",
+    "DEFAULT_TIME_LIMIT",
+    "AgentSpec",
+    "DynamicSpec",
+    "MapSpec",
+    "ScenarioSpec",
+    "Suite",
+    "iter_instances",
+]
+
+DEFAULT_TIME_LIMIT = 60.0
+"""Seconds per job (instance x solver) when a suite gives no ``time_limit``."""
+AT_GOAL_MODES = ("disappear", "stay")
+COLLISION_MODES = ("block", "fail")
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """The ``[scenario.map]`` table: a seeded generator, or a MovingAI ``.map`` file."""
+
+    generator: str | None
+    """Map family (``regular``, ``random``, ``free``), or None for a file map."""
+    height: int | None
+    width: int | None
+    static_density: float | None
+    """Requested obstacle density; None means the family's paper default."""
+    seed: int | None
+    """Explicit map seed; None derives it from the suite seed and this table
+    (:func:`mapfbench.scenario.map_seed`)."""
+    per_instance: bool
+    """True: a new map for every instance; False: one map serves the whole scenario."""
+    file: Path | None
+    """Absolute path of the ``.map`` file (given relative to the suite file)."""
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """The ``[scenario.agents]`` table."""
+
+    count: int
+    manhattan: int | None
+    """Exact start-goal Manhattan distance of every agent, or None for any distance."""
+    scen: Path | None
+    """Absolute path of a MovingAI ``.scen`` file; instance ``i`` uses rows
+    ``[i*count, (i+1)*count)``."""
+
+
+@dataclass(frozen=True)
+class DynamicSpec:
+    """The ``[scenario.dynamic]`` table: exactly one of ``density`` and ``count`` is set."""
+
+    density: float | None
+    """Fraction of the free cells (count = round(density x free cells), see
+    ``docs/semantics.md``)."""
+    count: int | None
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """One ``[[scenario]]`` of a suite, with the suite defaults (solvers, time limit) applied."""
+
+    name: str
+    instances: int
+    max_steps: int | None
+    """A fixed step limit, or None when :attr:`max_steps_factor` applies."""
+    max_steps_factor: float | None
+    """Limit = ceil(factor x the largest start-goal Manhattan distance of the instance)."""
+    at_goal: AtGoal
+    collision: CollisionMode
+    map: MapSpec
+    agents: AgentSpec
+    dynamic: DynamicSpec | None
+    solvers: tuple[SolverSpec, ...]
+    time_limit: float
+    """Seconds per job (instance x solver)."""
+    line: int
+    """Line of this scenario's ``[[scenario]]`` header in the suite file."""
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A validated suite file (the format is described in ``docs/formats.md``)."""
+
+    name: str
+    seed: int
+    description: str
+    time_limit: float
+    scenarios: tuple[ScenarioSpec, ...]
+    path: Path
+    sha256: str
+    """SHA-256 of the file's bytes (provenance of results)."""
+    solvers: tuple[SolverSpec, ...] = ()
+    """The suite-level default solver list (each scenario holds its resolved list)."""
+
+    def scenario(self, name: str) -> ScenarioSpec:
+        """The scenario called ``name``.
+
+        Raises
+        ------
+        KeyError
+            Listing the close scenario names.
+        """
+        for sc in self.scenarios:
+            if sc.name == name:
+                return sc
+        names = [sc.name for sc in self.scenarios]
+        close = difflib.get_close_matches(name, names, n=3, cutoff=0.5)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise KeyError(f"suite {self.name!r} has no scenario {name!r}{hint}")
+
+    @property
+    def instance_count(self) -> int:
+        """Number of instances over all scenarios."""
+        return sum(sc.instances for sc in self.scenarios)
+
+
+def iter_instances(suite: Suite) -> Iterator[tuple[ScenarioSpec, int]]:
+    """Every ``(scenario, index)`` of ``suite`` in file order."""
+    for sc in suite.scenarios:
+        for i in range(sc.instances):
+            yield sc, i
