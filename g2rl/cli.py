@@ -36,14 +36,15 @@ def _read_config(path: Path, overrides: dict[str, Any]) -> G2RLConfig:
 
 
 def _checkpoint_config(out: Path) -> G2RLConfig:
-    import torch
-
-    from g2rl.train import CHECKPOINT
+    from g2rl.checkpoint import CHECKPOINT, CheckpointError, resume_config
 
     path = out / CHECKPOINT
     if not path.exists():
         raise click.BadParameter(f"{path}: no checkpoint to resume from", param_hint="--out")
-    return G2RLConfig.from_dict(torch.load(path, weights_only=False)["config"])
+    try:
+        return resume_config(out)
+    except CheckpointError as exc:
+        raise click.BadParameter(str(exc), param_hint="--out") from None
 
 
 @click.group(context_settings=CONTEXT)
@@ -207,44 +208,35 @@ def export(sources: tuple[Path, ...], out: Path, half: bool) -> None:
     """
     import torch
 
-    from g2rl.solver import CheckpointError, load_checkpoint
-    from g2rl.train import CHECKPOINT, POLICY
+    from g2rl.checkpoint import CheckpointError, PolicyFile, read_policy, save_export
 
     weights: dict[str, torch.Tensor] = {}
     steps: list[object] = []
-    first = None
+    first: PolicyFile | None = None
     for source in sources:
-        path = source
-        if path.is_dir():
-            path = path / POLICY if (path / POLICY).exists() else path / CHECKPOINT
         try:
-            model, config = load_checkpoint(str(path))
+            policy = read_policy(source)
+            state = policy.network().state_dict()
         except CheckpointError as exc:
             raise click.ClickException(str(exc)) from None
-        meta = torch.load(path, map_location="cpu", weights_only=path.name != CHECKPOINT)
-        state = model.state_dict()
         if first is None:
-            first = (config, meta)
+            first = policy
             weights = {k: torch.zeros_like(v, dtype=torch.float64) for k, v in state.items()}
         elif state.keys() != weights.keys() or any(
             v.shape != weights[k].shape for k, v in state.items()
         ):
-            raise click.ClickException(f"{path}: another network shape than {sources[0]}")
+            raise click.ClickException(f"{policy.path}: another network shape than {sources[0]}")
         for k, v in state.items():
             weights[k] += v.double() / len(sources)
-        steps.append(meta.get("step"))
+        steps.append(policy.meta.get("step"))
     assert first is not None  # click requires one source
-    config, meta = first
-    out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(
-        {
-            "model": {k: (v.half() if half else v.float()) for k, v in weights.items()},
-            "config": config.to_dict(),
-            "versions": meta.get("versions", {}),
-            "step": steps[0] if len(steps) == 1 else steps,
-            "source": str(sources[0]) if len(sources) == 1 else [str(s) for s in sources],
-        },
+    save_export(
         out,
+        {k: (v.half() if half else v.float()) for k, v in weights.items()},
+        first.config,
+        first.meta.get("versions", {}),
+        steps[0] if len(steps) == 1 else steps,
+        str(sources[0]) if len(sources) == 1 else [str(s) for s in sources],
     )
     step = steps[0] if len(steps) == 1 else "mean of " + ", ".join(map(str, steps))
     click.echo(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, step {step})")
@@ -288,7 +280,7 @@ def evaluate(policies: tuple[Path, ...], episodes: int, seed: int | None, thread
     """
     import torch
 
-    from g2rl.solver import CheckpointError, load_checkpoint
+    from g2rl.checkpoint import CheckpointError, load_checkpoint
     from g2rl.train import EVAL_SEED_OFFSET
     from g2rl.train import evaluate as run_evaluation
 

@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from mapfbench.actions import Action
+
 __all__ = ["G2RLConfig", "RewardKind", "load_config"]
 
 RewardKind = Literal["g2rl", "naive"]
@@ -53,7 +55,8 @@ class G2RLConfig:
     """Kernels of the N_c convolution blocks (each: stride 1x1x1, then stride 1x2x2)."""
     lstm_units: int = 512
     fc_units: int = 512
-    n_actions: int = 5
+    n_actions: int = len(Action)
+    """Q-values of the network: one per action of ``mapfbench.actions.Action``."""
 
     # -- learner (section "Training and Testing") ------------------------------------------
     learning_rate: float = 3e-5

@@ -6,27 +6,31 @@ import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch: no busy-waiting pools
 
-import copy
-import platform
-import shutil
 import sys
 import time
-from collections import deque
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import torch
 from torch import nn
 
+from g2rl.checkpoint import (
+    CHECKPOINT,
+    POLICY,
+    POLICY_BEST,
+    REPLAY,
+    kept_policy_name,
+    read_policy,
+    save_policy,
+    versions,
+)
 from g2rl.config import G2RLConfig
 from g2rl.ddqn import ddqn_update
 from g2rl.network import G2RLNet, count_parameters
-from g2rl.nstep import NStepBuffer
-from g2rl.replay import PrioritizedReplay
 from g2rl.symmetry import augment_batch
+from g2rl.train_state import RESUME_MAY_CHANGE, Curve, EnvFactory, TrainState, VectorEnv
 
 __all__ = [
     "CHECKPOINT",
@@ -46,53 +50,14 @@ __all__ = [
     "versions",
 ]
 
-CHECKPOINT = "checkpoint.pt"
-"""Everything but the replay: networks, optimizer, counters, config, versions, rng states."""
-REPLAY = "replay.npz"
-POLICY = "policy.pt"
-"""The online network's weights and the config alone (small; ``torch.load(weights_only=True)``)."""
-POLICY_BEST = "policy_best.pt"
-"""The policy of the best greedy evaluation so far (highest success rate, then return)."""
 CURVE_CSV = "learning_curve.csv"
 CURVE_PARQUET = "learning_curve.parquet"
-
-RESUME_MAY_CHANGE = frozenset(
-    {
-        "total_steps",
-        "threads",
-        "checkpoint_every",
-        "log_every",
-        "keep_policies",
-        "eval_every",
-        "eval_episodes",
-        "extra",
-    }
-)
-"""Settings a resumed run may change; any other difference from the checkpoint is an error."""
 
 EVAL_SEED_OFFSET = 1_000_003
 """Evaluations during training use environments seeded ``config.seed + EVAL_SEED_OFFSET``:
 maps, starts and goals the training episodes never see."""
 
-_ACTION_STREAM = 1
 _EVAL_STREAM = 2
-_RECENT = 100  # episodes (and updates) behind the progress-bar averages
-
-
-class VectorEnv(Protocol):
-    """What the trainer needs of ``g2rl.env.TrainingEnv`` (see docs/g2rl.md)."""
-
-    def reset(self) -> np.ndarray: ...
-
-    def step(self, actions: np.ndarray) -> Any: ...
-
-    def state_dict(self) -> dict[str, Any]: ...
-
-    def load_state_dict(self, state: dict[str, Any]) -> None: ...
-
-
-EnvFactory = Callable[[G2RLConfig, int, int], VectorEnv]
-"""``(config, seed, k) -> env``; the default builds ``g2rl.env.TrainingEnv``."""
 
 
 def _training_env(config: G2RLConfig, seed: int, k: int) -> VectorEnv:
@@ -106,18 +71,6 @@ def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
     if duration <= 0:
         return end
     return start + min(max(t / duration, 0.0), 1.0) * (end - start)
-
-
-def versions() -> dict[str, str]:
-    """Versions of the software a run used (stored in checkpoints)."""
-    from mapfbench import __version__
-
-    return {
-        "mapfbench": str(__version__),
-        "torch": str(torch.__version__),
-        "numpy": str(np.__version__),
-        "python": platform.python_version(),
-    }
 
 
 def select_actions(
@@ -137,35 +90,6 @@ def select_actions(
             q = model(torch.from_numpy(np.ascontiguousarray(state[exploit])))
         actions[exploit] = q.argmax(dim=1).numpy()
     return actions
-
-
-def _write_curve(out_dir: Path, rows: list[dict[str, Any]]) -> None:
-    frame = pd.DataFrame(rows)
-    frame.to_csv(out_dir / CURVE_CSV, index=False)
-    frame.to_parquet(out_dir / CURVE_PARQUET, index=False)
-
-
-def kept_policy_name(step: int) -> str:
-    """File name of the policy kept at ``step`` when ``keep_policies`` is set."""
-    return f"policy-{step}.pt"
-
-
-def _atomic_torch_save(obj: Any, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    tmp.replace(path)
-
-
-def _check_resumable(saved: G2RLConfig, config: G2RLConfig) -> None:
-    diff = sorted(
-        name
-        for name, value in config.to_dict().items()
-        if name not in RESUME_MAY_CHANGE and saved.to_dict()[name] != value
-    )
-    if diff:
-        raise ValueError(
-            "cannot resume with settings that differ from the checkpoint's: " + ", ".join(diff)
-        )
 
 
 def train(
@@ -194,7 +118,8 @@ def train(
     curve row) the greedy policy plays ``eval_episodes`` held-out episodes (environments seeded
     ``seed + EVAL_SEED_OFFSET``); the row gets ``eval_success_rate`` and ``eval_return`` and the
     best policy so far goes to ``policy_best.pt``. Evaluations draw on no generator of the
-    training, so they do not change it.
+    training, so they do not change it. ``g2rl.checkpoint`` writes and reads these files:
+    tensors and plain data only, so every one loads with ``torch.load(weights_only=True)``.
 
     Parameters
     ----------
@@ -225,9 +150,9 @@ def train(
         A checkpoint already in ``out_dir`` without ``resume``.
     ValueError
         Resuming with changed settings.
+    g2rl.checkpoint.CheckpointError
+        Resuming from a checkpoint or replay that is refused or unreadable (a ValueError).
     """
-    from tqdm import tqdm
-
     out_dir = Path(out_dir)
     ckpt_path = out_dir / CHECKPOINT
     if resume and not ckpt_path.exists():
@@ -237,96 +162,163 @@ def train(
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.threads)
     make_env = env_factory or _training_env
-
-    # -- the learner -------------------------------------------------------------------------
-    torch.manual_seed(config.seed)
-    online = G2RLNet(config)
-    if config.init_from and not resume:
-        online.load_state_dict(_initial_weights(config))
-    target = copy.deepcopy(online)  # theta-: its own tensors, synced on a schedule
-    target.requires_grad_(False)
-    optimizer = torch.optim.RMSprop(online.parameters(), lr=config.learning_rate)
-    replay = PrioritizedReplay.from_config(config)
-    nstep = NStepBuffer(config.envs, config.n_step, config.gamma)
-    rng = np.random.default_rng([config.seed, _ACTION_STREAM])  # actions and replay sampling
-    env = make_env(config, config.seed, config.envs)
-    k = config.envs
-
-    step = updates = credit = episodes = 0
-    eval_mark = 0  # step // eval_every at the last evaluation
-    wall = 0.0
-    rows: list[dict[str, Any]] = []
-    window: list[dict[str, Any]] = []  # episodes that ended since the last curve row
-    window_losses: list[float] = []
-    recent: deque[tuple[float, bool]] = deque(maxlen=_RECENT)
-    recent_losses: deque[float] = deque(maxlen=_RECENT)
-    best_eval: tuple[float, float] | None = None  # (success rate, mean return) of policy_best
-
     if resume:
-        ckpt = torch.load(ckpt_path, weights_only=False)
-        _check_resumable(G2RLConfig.from_dict(ckpt["config"]), config)
-        online.load_state_dict(ckpt["model"])
-        target.load_state_dict(ckpt["target"])
-        optimizer.load_state_dict(ckpt["optimizer"])
-        replay.load(out_dir / REPLAY)
-        nstep.load_state_dict(ckpt["nstep"])
-        if (len(replay), replay.pos) != (ckpt["replay"]["count"], ckpt["replay"]["pos"]):
-            raise ValueError(f"{out_dir / REPLAY} does not belong to {ckpt_path}")
-        rng.bit_generator.state = ckpt["rng"]
-        torch.set_rng_state(ckpt["torch_rng"])
-        env.load_state_dict(ckpt["env"])
-        state = ckpt["env_state"]
-        counters = ckpt["counters"]
-        step, updates, credit = counters["step"], counters["updates"], counters["credit"]
-        episodes, wall = counters["episodes"], counters["wall"]
-        eval_mark = counters["eval_mark"]
-        rows, window, window_losses = ckpt["curve"], ckpt["window"], ckpt["window_losses"]
-        recent.extend(ckpt["recent"])
-        recent_losses.extend(ckpt["recent_losses"])
-        best_eval = ckpt["best_eval"]
+        ts = TrainState.resume(config, make_env, out_dir)
     else:
-        state = env.reset()
+        ts = TrainState.start(config, make_env)
         if progress:
-            print(f"G2RL network: {count_parameters(online):,} parameters", file=sys.stderr)
+            print(f"G2RL network: {count_parameters(ts.online):,} parameters", file=sys.stderr)
 
-    def save() -> None:
-        replay.save(out_dir / REPLAY)  # first: the checkpoint names the replay it matches
-        common = {"config": config.to_dict(), "versions": versions(), "step": step}
-        _atomic_torch_save({"model": online.state_dict(), **common}, out_dir / POLICY)
-        if config.keep_policies:  # a copy of the file just written, not a second save
-            shutil.copyfile(out_dir / POLICY, out_dir / kept_policy_name(step))
-        _atomic_torch_save(
-            {
-                **common,
-                "model": online.state_dict(),
-                "target": target.state_dict(),
-                "optimizer": optimizer.state_dict(),
-                "counters": {
-                    "step": step,
-                    "updates": updates,
-                    "credit": credit,
-                    "episodes": episodes,
-                    "wall": wall,
-                    "eval_mark": eval_mark,
-                },
-                "rng": rng.bit_generator.state,
-                "torch_rng": torch.get_rng_state(),
-                "env": env.state_dict(),
-                "env_state": state,
-                "replay": {"count": len(replay), "pos": replay.pos},
-                "nstep": nstep.state_dict(),
-                "curve": rows,
-                "window": window,
-                "window_losses": window_losses,
-                "recent": list(recent),
-                "recent_losses": list(recent_losses),
-                "best_eval": best_eval,
-            },
-            ckpt_path,
+    counters = ts.counters
+    bar = _progress_bar(config, counters.step, progress)
+    last_row = (time.perf_counter(), counters.step)  # time and step of the last curve row
+    last_postfix = 0.0
+    while counters.step < config.total_steps:
+        tick = time.perf_counter()
+        epsilon = _epsilon(config, counters.step)
+        prev_step = counters.step
+        _act_and_store(ts, epsilon)
+        _learn(ts, prev_step)
+        counters.wall += time.perf_counter() - tick
+
+        end = counters.step >= config.total_steps
+        if end or _crossed(prev_step, counters.step, config.log_every):
+            ts.curve.rows.append(_curve_row(ts, epsilon, last_row))
+            ts.curve.window, ts.curve.window_losses = [], []
+            _evaluate_if_due(ts, out_dir, make_env)
+            last_row = (time.perf_counter(), counters.step)
+            _write_curve(out_dir, ts.curve.rows)
+        if end or _crossed(prev_step, counters.step, config.checkpoint_every):
+            ts.save(out_dir)
+
+        bar.update(counters.step - prev_step)
+        if progress and tick - last_postfix > 0.5:
+            last_postfix = tick
+            bar.set_postfix(**_postfix(epsilon, ts.curve), refresh=False)
+    bar.close()
+    return ckpt_path
+
+
+def _crossed(before: int, after: int, every: int) -> bool:
+    """Whether the steps ``before`` -> ``after`` passed a multiple of ``every``."""
+    return after // every > before // every
+
+
+def _epsilon(config: G2RLConfig, step: int) -> float:
+    if step < config.warmup_steps and not config.init_from:
+        return 1.0  # the warm-up explores at random
+    return linear_schedule(config.eps_start, config.eps_end, config.eps_decay_steps, step)
+
+
+def _beta(config: G2RLConfig, step: int) -> float:
+    return linear_schedule(config.per_beta_start, 1.0, config.per_beta_steps, step)
+
+
+def _act_and_store(ts: TrainState, epsilon: float) -> None:
+    """One step of every environment; the n-step transitions it completes go to the replay."""
+    config = ts.config
+    actions = select_actions(ts.online, ts.state, epsilon, ts.rng, config.n_actions)
+    out = ts.env.step(actions)
+    terminal = out.terminal
+    if config.terminal_on_lost_guidance and out.episodes:
+        terminal = terminal.copy()
+        for ep in out.episodes:
+            if ep.get("end") == "guidance":
+                terminal[ep["env"]] = True
+    ready = ts.nstep.push(ts.state, actions, out.reward, out.next_state, terminal, out.done)
+    if len(ready.action):
+        ts.replay.add(
+            ready.state, ready.action, ready.reward, ready.next_state, ready.terminal, ready.horizon
         )
+    ts.state = out.state
+    ts.counters.step += config.envs
+    for ep in out.episodes:
+        ts.counters.episodes += 1
+        ts.curve.window.append(dict(ep))
+        ts.curve.recent.append((float(ep.get("return", np.nan)), bool(ep.get("success", False))))
 
-    # -- the loop ----------------------------------------------------------------------------
-    bar = tqdm(
+
+def _learn(ts: TrainState, prev_step: int) -> None:
+    """The Double DQN updates the transitions since ``prev_step`` pay for (one a
+    ``train_every``), once the warm-up is over and the replay holds a batch."""
+    config, counters = ts.config, ts.counters
+    if counters.step <= config.warmup_steps or len(ts.replay) < config.batch_size:
+        return
+    counters.credit += counters.step - max(prev_step, config.warmup_steps)
+    beta = _beta(config, counters.step)
+    while counters.credit >= config.train_every:
+        counters.credit -= config.train_every
+        batch = ts.replay.sample(config.batch_size, beta, ts.rng)
+        if config.augment_symmetry:
+            batch = augment_batch(batch, ts.rng, config.augment_transpose)
+        stats = ddqn_update(
+            ts.online, ts.target, ts.optimizer, batch, config.gamma, config.max_grad_norm
+        )
+        ts.replay.update_priorities(batch.idx, stats.td_error)
+        counters.updates += 1
+        if counters.updates % config.target_sync_every == 0:
+            ts.target.load_state_dict(ts.online.state_dict())
+        ts.curve.window_losses.append(stats.loss)
+        ts.curve.recent_losses.append(stats.loss)
+
+
+def _mean(values: list[Any]) -> float:
+    return float(np.mean(values)) if values else np.nan
+
+
+def _curve_row(ts: TrainState, epsilon: float, last_row: tuple[float, int]) -> dict[str, Any]:
+    """The learning curve's row of now, over the episodes and updates since ``last_row``."""
+    counters, window = ts.counters, ts.curve.window
+    since, since_step = last_row
+    return {
+        "step": counters.step,
+        "updates": counters.updates,
+        "episodes": counters.episodes,
+        "epsilon": epsilon,
+        "beta": _beta(ts.config, counters.step),
+        "window_episodes": len(window),
+        "mean_return": _mean([float(ep.get("return", np.nan)) for ep in window]),
+        "success_rate": _mean([bool(ep.get("success", False)) for ep in window]),
+        "mean_length": _mean([ep.get("length", np.nan) for ep in window]),
+        "loss": _mean(ts.curve.window_losses),
+        "steps_per_s": (counters.step - since_step) / max(time.perf_counter() - since, 1e-9),
+        "wall_s": counters.wall,
+    }
+
+
+def _evaluate_if_due(ts: TrainState, out_dir: Path, make_env: EnvFactory) -> None:
+    """Every ``eval_every`` steps: the greedy policy's held-out score goes to the last curve
+    row, and the policy to ``policy_best.pt`` if it is the best so far."""
+    config, counters, curve = ts.config, ts.counters, ts.curve
+    if config.eval_every <= 0 or counters.step // config.eval_every <= counters.eval_mark:
+        return
+    counters.eval_mark = counters.step // config.eval_every
+    result = evaluate(
+        ts.online,
+        config,
+        seed=config.seed + EVAL_SEED_OFFSET,
+        episodes=config.eval_episodes,
+        env_factory=make_env,
+    )
+    curve.rows[-1]["eval_success_rate"] = result["success_rate"]
+    curve.rows[-1]["eval_return"] = result["mean_return"]
+    score = (result["success_rate"], result["mean_return"])
+    if curve.best_eval is None or score > curve.best_eval:
+        curve.best_eval = score
+        weights = ts.online.state_dict()
+        save_policy(out_dir / POLICY_BEST, weights, config, counters.step, eval=result)
+
+
+def _write_curve(out_dir: Path, rows: list[dict[str, Any]]) -> None:
+    frame = pd.DataFrame(rows)
+    frame.to_csv(out_dir / CURVE_CSV, index=False)
+    frame.to_parquet(out_dir / CURVE_PARQUET, index=False)
+
+
+def _progress_bar(config: G2RLConfig, step: int, progress: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(
         total=config.total_steps,
         initial=min(step, config.total_steps),
         unit="step",
@@ -335,159 +327,29 @@ def train(
         dynamic_ncols=True,
         smoothing=0.05,
     )
-    last_row_time, last_row_step = time.perf_counter(), step
-    last_postfix = 0.0
-    while step < config.total_steps:
-        tick = time.perf_counter()
-        epsilon = linear_schedule(config.eps_start, config.eps_end, config.eps_decay_steps, step)
-        if step < config.warmup_steps and not config.init_from:
-            epsilon = 1.0  # the warm-up explores at random
-        actions = select_actions(online, state, epsilon, rng, config.n_actions)
-        out = env.step(actions)
-        terminal = out.terminal
-        if config.terminal_on_lost_guidance and out.episodes:
-            terminal = terminal.copy()
-            for ep in out.episodes:
-                if ep.get("end") == "guidance":
-                    terminal[ep["env"]] = True
-        ready = nstep.push(state, actions, out.reward, out.next_state, terminal, out.done)
-        if len(ready.action):
-            replay.add(
-                ready.state,
-                ready.action,
-                ready.reward,
-                ready.next_state,
-                ready.terminal,
-                ready.horizon,
-            )
-        state = out.state
-        prev_step, step = step, step + k
-        for ep in out.episodes:
-            episodes += 1
-            window.append(dict(ep))
-            recent.append((float(ep.get("return", np.nan)), bool(ep.get("success", False))))
-
-        # credit only the transitions after the warm-up (once the replay holds a batch)
-        if step > config.warmup_steps and len(replay) >= config.batch_size:
-            credit += step - max(prev_step, config.warmup_steps)
-            beta = linear_schedule(config.per_beta_start, 1.0, config.per_beta_steps, step)
-            while credit >= config.train_every:
-                credit -= config.train_every
-                batch = replay.sample(config.batch_size, beta, rng)
-                if config.augment_symmetry:
-                    batch = augment_batch(batch, rng, config.augment_transpose)
-                stats = ddqn_update(
-                    online, target, optimizer, batch, config.gamma, config.max_grad_norm
-                )
-                replay.update_priorities(batch.idx, stats.td_error)
-                updates += 1
-                if updates % config.target_sync_every == 0:
-                    target.load_state_dict(online.state_dict())
-                window_losses.append(stats.loss)
-                recent_losses.append(stats.loss)
-        wall += time.perf_counter() - tick
-
-        if step // config.log_every > prev_step // config.log_every or step >= config.total_steps:
-            now = time.perf_counter()
-            returns = [float(ep.get("return", np.nan)) for ep in window]
-            rows.append(
-                {
-                    "step": step,
-                    "updates": updates,
-                    "episodes": episodes,
-                    "epsilon": epsilon,
-                    "beta": linear_schedule(
-                        config.per_beta_start, 1.0, config.per_beta_steps, step
-                    ),
-                    "window_episodes": len(window),
-                    "mean_return": float(np.mean(returns)) if returns else np.nan,
-                    "success_rate": (
-                        float(np.mean([bool(ep.get("success", False)) for ep in window]))
-                        if window
-                        else np.nan
-                    ),
-                    "mean_length": (
-                        float(np.mean([ep.get("length", np.nan) for ep in window]))
-                        if window
-                        else np.nan
-                    ),
-                    "loss": float(np.mean(window_losses)) if window_losses else np.nan,
-                    "steps_per_s": (step - last_row_step) / max(now - last_row_time, 1e-9),
-                    "wall_s": wall,
-                }
-            )
-            window, window_losses = [], []
-            if config.eval_every > 0 and step // config.eval_every > eval_mark:
-                eval_mark = step // config.eval_every
-                result = evaluate(
-                    online,
-                    config,
-                    seed=config.seed + EVAL_SEED_OFFSET,
-                    episodes=config.eval_episodes,
-                    env_factory=make_env,
-                )
-                rows[-1]["eval_success_rate"] = result["success_rate"]
-                rows[-1]["eval_return"] = result["mean_return"]
-                score = (result["success_rate"], result["mean_return"])
-                if best_eval is None or score > best_eval:
-                    best_eval = score
-                    _atomic_torch_save(
-                        {
-                            "model": online.state_dict(),
-                            "config": config.to_dict(),
-                            "versions": versions(),
-                            "step": step,
-                            "eval": result,
-                        },
-                        out_dir / POLICY_BEST,
-                    )
-            last_row_time, last_row_step = time.perf_counter(), step
-            _write_curve(out_dir, rows)
-        if (
-            step // config.checkpoint_every > prev_step // config.checkpoint_every
-            or step >= config.total_steps
-        ):
-            save()
-
-        bar.update(step - prev_step)
-        if progress and tick - last_postfix > 0.5:
-            last_postfix = tick
-            bar.set_postfix(
-                eps=f"{epsilon:.3f}",
-                ret=f"{np.mean([r for r, _ in recent]):.2f}" if recent else "-",
-                succ=f"{np.mean([s for _, s in recent]):.2f}" if recent else "-",
-                loss=f"{np.mean(recent_losses):.4f}" if recent_losses else "-",
-                refresh=False,
-            )
-    bar.close()
-    return ckpt_path
 
 
-def _initial_weights(config: G2RLConfig) -> dict[str, torch.Tensor]:
-    """The weights of ``config.init_from``, checked against ``config``'s network."""
-    from g2rl.solver import load_checkpoint
-
-    path = Path(config.init_from)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: init_from names no policy file")
-    model, saved = load_checkpoint(str(path))  # a CheckpointError (ValueError) names the file
-    shape = ("fov", "input_frames", "conv_channels", "lstm_units", "fc_units", "n_actions")
-    diff = [n for n in shape if getattr(saved, n) != getattr(config, n)]
-    if diff:
-        raise ValueError(f"{path}: a network of other {', '.join(diff)} than this run's")
-    return model.state_dict()
+def _postfix(epsilon: float, curve: Curve) -> dict[str, str]:
+    """The progress bar's running averages (steps/s, epsilon, return, success, loss)."""
+    recent, losses = curve.recent, curve.recent_losses
+    return {
+        "eps": f"{epsilon:.3f}",
+        "ret": f"{np.mean([r for r, _ in recent]):.2f}" if recent else "-",
+        "succ": f"{np.mean([s for _, s in recent]):.2f}" if recent else "-",
+        "loss": f"{np.mean(losses):.4f}" if losses else "-",
+    }
 
 
 def load_policy(path: str | Path) -> tuple[G2RLNet, G2RLConfig]:
-    """The trained network (in eval mode) and its config from a run dir, policy.pt or checkpoint."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / POLICY if (path / POLICY).exists() else path / CHECKPOINT
-    data = torch.load(path, weights_only=path.name != CHECKPOINT)
-    config = G2RLConfig.from_dict(data["config"])
-    model = G2RLNet(config)
-    model.load_state_dict(data["model"])
-    return model.eval(), config
+    """The trained network (in eval mode) and its config from a run dir, policy.pt or checkpoint.
+
+    Raises
+    ------
+    g2rl.checkpoint.CheckpointError
+        Naming the file: missing, refused, unreadable, or weights of another network.
+    """
+    policy = read_policy(path)
+    return policy.network(), policy.config
 
 
 def evaluate(

@@ -34,6 +34,7 @@ from g2rl.train import (
     select_actions,
     train,
 )
+from mapfbench.actions import Action
 
 # An 11x11 random map (10% static obstacles, no dynamic ones) seen through a 5x5 field of view,
 # one frame of history and a small network: learnable in seconds on one core.
@@ -98,12 +99,15 @@ def test_linear_schedule() -> None:
     assert linear_schedule(0.4, 1.0, 0, 5) == 1.0
 
 
+N_ACTIONS = len(Action)
+
+
 class _Fixed(nn.Module):
     """Q-values that prefer action (state's first byte) % 5."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        best = x.reshape(x.shape[0], -1)[:, 0].long() % 5
-        return nn.functional.one_hot(best, 5).float()
+        best = x.reshape(x.shape[0], -1)[:, 0].long() % N_ACTIONS
+        return nn.functional.one_hot(best, N_ACTIONS).float()
 
 
 class _Refuses(nn.Module):
@@ -115,13 +119,16 @@ def test_select_actions_greedy_random_and_mixed() -> None:
     state = np.zeros((6, 1, 3, 3, 4), dtype=np.uint8)
     state[:, 0, 0, 0, 0] = [0, 1, 2, 3, 4, 7]
     rng = np.random.default_rng(0)
-    greedy = select_actions(_Fixed(), state, 0.0, rng, 5)
+    greedy = select_actions(_Fixed(), state, 0.0, rng, N_ACTIONS)
     np.testing.assert_array_equal(greedy, [0, 1, 2, 3, 4, 2])
-    random = np.concatenate([select_actions(_Refuses(), state, 1.0, rng, 5) for _ in range(2000)])
-    np.testing.assert_allclose(np.bincount(random, minlength=5) / random.size, 0.2, atol=0.02)
-    mixed = np.stack([select_actions(_Fixed(), state, 0.5, rng, 5) for _ in range(2000)])
+    random = np.concatenate(
+        [select_actions(_Refuses(), state, 1.0, rng, N_ACTIONS) for _ in range(2000)]
+    )
+    share = np.bincount(random, minlength=N_ACTIONS) / random.size
+    np.testing.assert_allclose(share, 1 / N_ACTIONS, atol=0.02)
+    mixed = np.stack([select_actions(_Fixed(), state, 0.5, rng, N_ACTIONS) for _ in range(2000)])
     agree = (mixed == greedy).mean()
-    assert agree == pytest.approx(0.5 + 0.5 / 5, abs=0.02)  # exploit, or explore and hit it
+    assert agree == pytest.approx(0.5 + 0.5 / N_ACTIONS, abs=0.02)  # exploit, or explore and hit it
 
 
 # -- learning --------------------------------------------------------------------------------
@@ -154,7 +161,7 @@ def test_learner_with_symmetry_augmentation_reaches_the_goal(tmp_path: Path) -> 
 
 # -- checkpoints and resume ------------------------------------------------------------------
 def _checkpoint(path: Path) -> dict[str, Any]:
-    return torch.load(path / CHECKPOINT, weights_only=False)
+    return torch.load(path / CHECKPOINT, weights_only=True)  # tensors and plain data only
 
 
 def _assert_same_tensors(a: dict[str, Any], b: dict[str, Any]) -> None:
@@ -186,7 +193,7 @@ def test_resume_continues_exactly(tmp_path: Path) -> None:
     for key in ra.files:
         np.testing.assert_array_equal(ra[key], rb[key], err_msg=key)
     assert int(ra["count"]) == QUICK.replay_capacity  # the ring wrapped around
-    np.testing.assert_array_equal(a["env_state"], b["env_state"])
+    assert torch.equal(a["env_state"], b["env_state"])
     np.testing.assert_array_equal(a["env"]["episode"], b["env"]["episode"])
     timing = ["steps_per_s", "wall_s"]
     ca = pd.read_csv(whole / CURVE_CSV).drop(columns=timing).set_index("step")
