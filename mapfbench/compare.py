@@ -14,10 +14,13 @@ import numpy as np
 import pandas as pd
 
 from mapfbench.errors import MapfbenchError
-from mapfbench.results import RUN_KEY, RUNS_FILE, read_metadata, read_results
+from mapfbench.results import RUN_KEY, RUNS_FILE, read_results
+from mapfbench.resultsets import NOT_APPLICABLE, cannot_read, directory_metadata, success_values
+from mapfbench.texttable import MISSING, format_heading, format_table
 
 __all__ = [
     "CHECKS",
+    "METRIC_COLUMNS",
     "Check",
     "CompareError",
     "Comparison",
@@ -89,6 +92,12 @@ _ALIASES = {
     "plan_time": "plan_time_s",
     "wall_time": "wall_time_s",
 }
+
+METRIC_COLUMNS: dict[str, str] = {
+    **{name: row[0] for name, row in _TABLE.items()},
+    **{alias: _TABLE[name][0] for alias, name in _ALIASES.items()},
+}
+"""Every metric name a comparison accepts, aliases included, with the run column it reads."""
 
 CHECKS: tuple[Check, ...] = tuple(
     Check(name, col, hib, tol, False, desc) for name, (col, hib, tol, desc) in _TABLE.items()
@@ -217,15 +226,12 @@ def _load(path: str | Path, role: str) -> tuple[pd.DataFrame, pd.DataFrame, dict
     except FileNotFoundError as exc:
         raise CompareError(f"{role}: {exc}") from None
     except Exception as exc:  # unreadable Parquet and the like
-        raise CompareError(
-            f"{role} {p}: cannot read results: {type(exc).__name__}: {exc}"
-        ) from None
+        raise CompareError(cannot_read(f"{role} {p}", exc)) from None
     missing = [c for c in (*RUN_KEY, "status") if c not in runs.columns]
     if runs.empty or missing:
         why = "no runs" if runs.empty else f"no column {', '.join(missing)}"
         raise CompareError(f"{role} {p}: {why} in {RUNS_FILE}")
-    meta = read_metadata(p / RUNS_FILE) if (p / RUNS_FILE).exists() else {}
-    return runs, agents, meta
+    return runs, agents, directory_metadata(p)
 
 
 def _key(row: Any) -> tuple[str, int, str]:
@@ -359,19 +365,18 @@ def compare_results(
             if check.column not in bg or check.column not in ng:
                 continue
             if check.name == "success":
-                ok = (bg["status"] != "not_applicable") & (ng["status"] != "not_applicable")
-                vb = bg["success"].where(ok).map(_success)
-                vn = ng["success"].where(ok).map(_success)
+                ok = (bg["status"] != NOT_APPLICABLE) & (ng["status"] != NOT_APPLICABLE)
+                vb = success_values(bg["success"].where(ok))
+                vn = success_values(ng["success"].where(ok))
                 pair = ok.to_numpy()
             else:
-                vb = pd.to_numeric(bg[check.column], errors="coerce")
-                vn = pd.to_numeric(ng[check.column], errors="coerce")
-                pair = (vb.notna() & vn.notna()).to_numpy()
+                vb = pd.to_numeric(bg[check.column], errors="coerce").to_numpy(float)
+                vn = pd.to_numeric(ng[check.column], errors="coerce").to_numpy(float)
+                pair = ~np.isnan(vb) & ~np.isnan(vn)
             if not pair.any():
                 continue
             exact = Check(check.name, check.column, check.higher_is_better, 0.0)
-            xb = vb.to_numpy(float)[pair]
-            xn = vn.to_numpy(float)[pair]
+            xb, xn = vb[pair], vn[pair]
             mb, mn = float(xb.mean()), float(xn.mean())
             cmp.groups.append(
                 GroupDelta(
@@ -388,7 +393,7 @@ def compare_results(
             for j in np.flatnonzero(pair):
                 i = int(j)
                 k = keys[i]
-                eb, en = float(vb.iloc[i]), float(vn.iloc[i])
+                eb, en = float(vb[i]), float(vn[i])
                 v = _verdict(check if per_run else exact, eb, en)
                 if v == "same":
                     continue
@@ -398,12 +403,6 @@ def compare_results(
                 shown_n: Any = bool(en) if check.name == "success" else en
                 cmp.run_changes.append(RunChange(*k, check.name, shown_b, shown_n, v))
     return cmp
-
-
-def _success(x: Any) -> float:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return 0.0
-    return float(bool(x))
 
 
 # -- output --------------------------------------------------------------------------------
@@ -416,7 +415,7 @@ def _num(x: Any) -> str:
         return x
     v = float(x)
     if math.isnan(v):
-        return "—"
+        return MISSING
     if v == int(v) and abs(v) < 1e15:
         return str(int(v))
     return f"{v:.4g}"
@@ -426,28 +425,13 @@ def _signed(x: float) -> str:
     return ("+" if x > 0 else "") + _num(x)
 
 
-def _table(headers: list[str], rows: list[list[str]], fmt: str) -> str:
-    if fmt == "markdown":
-        out = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-        out += ["| " + " | ".join(r) + " |" for r in rows]
-        return "\n".join(out) + "\n"
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)).rstrip()]
-    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
-    return "\n".join("  " + ln for ln in lines) + "\n"
-
-
 def _runs(n: int) -> str:
     return f"{n} run" if n == 1 else f"{n} runs"
 
 
-def _heading(text: str, fmt: str) -> str:
-    return f"\n### {text}\n\n" if fmt == "markdown" else f"\n{text}:\n"
-
-
 def _keys(keys: Sequence[tuple[str, int, str]], fmt: str) -> str:
     rows = [[k[0], str(k[1]), k[2]] for k in keys]
-    return _table(["scenario", "instance", "solver"], rows, fmt)
+    return format_table(["scenario", "instance", "solver"], rows, fmt)
 
 
 def format_comparison(cmp: Comparison, fmt: str = "text", *, verbose: bool = False) -> str:
@@ -494,34 +478,34 @@ def format_comparison(cmp: Comparison, fmt: str = "text", *, verbose: bool = Fal
         ]
 
     if regress or status_bad:
-        out.write(_heading("REGRESSIONS (past tolerance)", fmt))
+        out.write(format_heading("REGRESSIONS (past tolerance)", fmt))
         if regress:
-            out.write(_table(headers, group_rows(regress), fmt))
+            out.write(format_table(headers, group_rows(regress), fmt))
         if status_bad:
-            out.write(_table(run_headers, run_rows(status_bad), fmt))
+            out.write(format_table(run_headers, run_rows(status_bad), fmt))
     changed = [g for g in cmp.groups if g.verdict in ("worse", "better")]
     if changed:
-        out.write(_heading("Other changes of the means", fmt))
-        out.write(_table(headers, group_rows(changed), fmt))
+        out.write(format_heading("Other changes of the means", fmt))
+        out.write(format_table(headers, group_rows(changed), fmt))
     if verbose:
         same = [g for g in cmp.groups if g.verdict == "same"]
         if same:
-            out.write(_heading("Unchanged", fmt))
-            out.write(_table(headers, group_rows(same), fmt))
+            out.write(format_heading("Unchanged", fmt))
+            out.write(format_table(headers, group_rows(same), fmt))
     runs = [r for r in cmp.run_changes if r.verdict != "regression"]
     if runs:
-        out.write(_heading("Runs that changed", fmt))
-        out.write(_table(run_headers, run_rows(runs), fmt))
+        out.write(format_heading("Runs that changed", fmt))
+        out.write(format_table(run_headers, run_rows(runs), fmt))
     if cmp.missing:
-        out.write(_heading(f"MISSING from NEW ({_runs(len(cmp.missing))}; a failure)", fmt))
+        out.write(format_heading(f"MISSING from NEW ({_runs(len(cmp.missing))}; a failure)", fmt))
         out.write(_keys(cmp.missing, fmt))
     if cmp.added:
-        out.write(_heading(f"New in NEW ({_runs(len(cmp.added))}; not compared)", fmt))
+        out.write(format_heading(f"New in NEW ({_runs(len(cmp.added))}; not compared)", fmt))
         out.write(_keys(cmp.added, fmt))
     if cmp.incomparable:
-        out.write(_heading("NOT COMPARABLE (other instances: regenerate the baseline)", fmt))
+        out.write(format_heading("NOT COMPARABLE (other instances: regenerate the baseline)", fmt))
         rows = [[k[0], str(k[1]), k[2], why] for k, why in cmp.incomparable]
-        out.write(_table(["scenario", "instance", "solver", "why"], rows, fmt))
+        out.write(format_table(["scenario", "instance", "solver", "why"], rows, fmt))
     n_reg = len(regress) + len(status_bad)
     summary = (
         f"{cmp.matched} runs matched, {n_reg} regressions, "

@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from mapfbench.resultsets import applicable, run_agents, success_values
+
 __all__ = [
     "SOLVER_COLORS",
     "FlowtimeData",
@@ -77,18 +79,6 @@ def _linestyle(solver: str, colors: dict[str, str]) -> str:
     return LINESTYLES[order.index(solver) % len(LINESTYLES)] if solver in colors else "-"
 
 
-def _applicable(runs: pd.DataFrame) -> pd.DataFrame:
-    if "status" not in runs:
-        return runs
-    return runs[runs["status"] != "not_applicable"]
-
-
-def _run_agents(agents: pd.DataFrame, scenario: str, solver: str) -> pd.DataFrame:
-    if agents.empty:
-        return agents
-    return agents[(agents["scenario"] == scenario) & (agents["solver"] == solver)]
-
-
 def is_multi_robot(runs: pd.DataFrame, agents: pd.DataFrame, scenario: str) -> bool:
     """True when instances of ``scenario`` have more than one robot."""
     sel = runs[runs["scenario"] == scenario]
@@ -130,7 +120,7 @@ def reached_curves(runs: pd.DataFrame, agents: pd.DataFrame, scenario: str) -> l
     reached no robot; ``not_applicable`` runs are left out. In ``stay`` scenarios a robot
     counts from its (final) arrival step on.
     """
-    sel = _applicable(runs[runs["scenario"] == scenario])
+    sel = applicable(runs[runs["scenario"] == scenario])
     horizon = _limit(sel)
     if not agents.empty and "arrival_step" in agents:
         a = agents[agents["scenario"] == scenario]
@@ -140,7 +130,7 @@ def reached_curves(runs: pd.DataFrame, agents: pd.DataFrame, scenario: str) -> l
     steps = np.arange(horizon + 1)
     out = []
     for solver, grp in sel.groupby("solver", sort=False):
-        a = _run_agents(agents, scenario, str(solver))
+        a = run_agents(agents, scenario, str(solver))
         by_instance = dict(tuple(a.groupby("instance"))) if not a.empty else {}
         rows = []
         for inst in grp["instance"]:
@@ -178,14 +168,14 @@ def _numeric(df: pd.DataFrame, column: str) -> pd.Series:
 def flowtime_data(runs: pd.DataFrame, scenario: str) -> list[FlowtimeData]:
     """Per solver of ``scenario``: flowtimes, with the runs that recorded none (error,
     killed timeout, invalid plan) charged robots x step limit, every robot failed."""
-    sel = _applicable(runs[runs["scenario"] == scenario])
+    sel = applicable(runs[runs["scenario"] == scenario])
     out = []
     for solver, grp in sel.groupby("solver", sort=False):
         worst = (_numeric(grp, "n_agents") * _numeric(grp, "max_steps")).to_numpy(float)
         flow = pd.to_numeric(grp["flowtime"], errors="coerce").to_numpy(float)
         values = np.where(np.isnan(flow), worst, flow)
         keep = ~np.isnan(values)
-        failed = ~grp["success"].fillna(False).astype(bool).to_numpy()
+        failed = success_values(grp["success"]) == 0
         limit = float(np.nanmax(worst)) if np.isfinite(worst).any() else float("nan")
         out.append(FlowtimeData(str(solver), values[keep], failed[keep], limit))
     return out
@@ -197,9 +187,9 @@ def moving_cost_data(
     """Per solver of ``scenario``: moving costs of the robots that reached their goal (the
     paper's tables count only successful cases)."""
     out: dict[str, np.ndarray] = {}
-    sel = _applicable(runs[runs["scenario"] == scenario])
+    sel = applicable(runs[runs["scenario"] == scenario])
     for solver in dict.fromkeys(map(str, sel["solver"])):
-        a = _run_agents(agents, scenario, solver)
+        a = run_agents(agents, scenario, solver)
         if a.empty:
             out[solver] = np.array([], dtype=float)
             continue

@@ -13,9 +13,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mapfbench.compare import IDENTITY_COLUMNS, _table
+from mapfbench.compare import IDENTITY_COLUMNS, METRIC_COLUMNS
 from mapfbench.errors import MapfbenchError
-from mapfbench.report import ResultSet, _as_results, _natural_key, _scenario_rank
+from mapfbench.resultsets import (
+    NOT_APPLICABLE,
+    Results,
+    ResultSet,
+    cannot_read,
+    load_results,
+    natural_key,
+    scenario_rank,
+    success_values,
+)
+from mapfbench.texttable import MISSING, format_heading, format_table
 
 __all__ = [
     "ALL",
@@ -60,15 +70,8 @@ CHUNK_ELEMENTS = 1 << 22
 SAME_INSTANCE = ("seed", "map", "manhattan", *(c for c in IDENTITY_COLUMNS if c != "seed"))
 """Run columns that must agree between the two runs of a pair (seed first; the others where
 both runs have them)."""
-_ALIASES = {
-    "success_rate": "success",
-    "moving_cost": "moving_cost_mean",
-    "detour_pct": "detour_pct_mean",
-    "detour": "detour_pct_mean",
-    "step_time_ms": "step_time_ms_mean",
-    "plan_time": "plan_time_s",
-    "wall_time": "wall_time_s",
-}
+_ALIASES = {name: column for name, column in METRIC_COLUMNS.items() if name != column}
+"""Short metric names and the run columns they stand for (``moving_cost``: ``moving_cost_mean``)."""
 _NOT_METRICS = frozenset({"instance", "seed"})
 
 
@@ -88,7 +91,8 @@ class InstanceMismatchError(PairedError):
 
 
 def _bare(label: str) -> str:
-    """``ecbs:w=1.03`` -> ``ecbs``; ``g2rl@old`` -> ``g2rl`` (see :func:`load_results`)."""
+    """``ecbs:w=1.03`` -> ``ecbs``; ``g2rl@old`` -> ``g2rl`` (see
+    :func:`mapfbench.resultsets.load_results`)."""
     return re.split(r"[:@]", label, maxsplit=1)[0]
 
 
@@ -154,9 +158,9 @@ def _resolve_metrics(names: Sequence[str], runs: pd.DataFrame) -> list[str]:
     return out
 
 
-def _load(results: str | Path | Sequence[str | Path] | ResultSet) -> ResultSet:
+def _load(results: Results) -> ResultSet:
     try:
-        return _as_results(results)
+        return load_results(results)
     except (FileNotFoundError, PairedError):
         raise
     except Exception as exc:  # unreadable Parquet and the like
@@ -165,7 +169,7 @@ def _load(results: str | Path | Sequence[str | Path] | ResultSet) -> ResultSet:
             if isinstance(results, (str, Path, ResultSet))
             else ", ".join(map(str, results))
         )
-        raise PairedError(f"{where}: cannot read results: {type(exc).__name__}: {exc}") from None
+        raise PairedError(cannot_read(where, exc)) from None
 
 
 def _check_options(confidence: float, resamples: int, rng: Any, metrics: Sequence[str]) -> None:
@@ -235,20 +239,15 @@ def _pairs(runs: pd.DataFrame, solver: str, baseline: str) -> pd.DataFrame:
     return merged
 
 
-def _success(values: pd.Series) -> np.ndarray:
-    """Success as 0/1; a missing value is a failure."""
-    return values.astype(object).fillna(False).astype(bool).to_numpy(dtype=float)
-
-
 def _metric_pairs(merged: pd.DataFrame, metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(scenario, solver values, baseline values)`` of the pairs that count for ``metric``:
     every pair both ran for success, the pairs both solved (with a value) for the others."""
     applicable = np.ones(len(merged), dtype=bool)
     if "status_a" in merged:
-        applicable &= (merged["status_a"] != "not_applicable").to_numpy(bool)
-        applicable &= (merged["status_b"] != "not_applicable").to_numpy(bool)
-    sa = _success(merged["success_a"]) if "success_a" in merged else np.zeros(len(merged))
-    sb = _success(merged["success_b"]) if "success_b" in merged else np.zeros(len(merged))
+        applicable &= (merged["status_a"] != NOT_APPLICABLE).to_numpy(bool)
+        applicable &= (merged["status_b"] != NOT_APPLICABLE).to_numpy(bool)
+    sa = success_values(merged["success_a"]) if "success_a" in merged else np.zeros(len(merged))
+    sb = success_values(merged["success_b"]) if "success_b" in merged else np.zeros(len(merged))
     if metric == "success":
         keep, va, vb = applicable, sa, sb
     else:
@@ -330,7 +329,7 @@ def _row(
 
 
 def paired_differences(
-    results: str | Path | Sequence[str | Path] | ResultSet,
+    results: Results,
     solver: str,
     baseline: str,
     *,
@@ -345,7 +344,7 @@ def paired_differences(
     Parameters
     ----------
     results
-        A results directory, several of them (see :func:`mapfbench.report.load_results`;
+        A results directory, several of them (see :func:`mapfbench.resultsets.load_results`;
         the two solvers may come from different directories) or a ``ResultSet``.
     solver, baseline
         Solver labels as in the results (``ecbs:w=1.03``, ``astar@old``), or a bare solver
@@ -410,9 +409,9 @@ def paired_differences(
         raise SolverLabelError(f"solver and baseline are both {a!r}: name two different solvers")
     runs = runs.assign(scenario=runs["scenario"].astype(str))
     merged = _pairs(runs, a, b)
-    rank = _scenario_rank(runs["scenario"], rs.sources)
+    rank = scenario_rank(runs["scenario"], rs.sources)
     ran = runs.loc[runs["solver"].isin([a, b]), "scenario"].unique()
-    scenarios = sorted(ran, key=lambda s: (rank.get(s, len(rank)), _natural_key(s)))
+    scenarios = sorted(ran, key=lambda s: (rank.get(s, len(rank)), natural_key(s)))
     rows = []
     for metric in cols:
         sc, va, vb = _metric_pairs(merged, metric)
@@ -433,7 +432,7 @@ def paired_differences(
 
 def _value(metric: str, x: float, *, signed: bool = False) -> str:
     if math.isnan(x):
-        return "—"
+        return MISSING
     scale, unit = (100.0, "%") if metric == "success" else (1.0, "")
     digits = 1 if metric == "success" else 3
     if not signed:
@@ -489,12 +488,12 @@ def format_paired(table: pd.DataFrame, fmt: str = "text") -> str:
     for metric, grp in table.groupby("metric", sort=False):
         m = str(metric)
         unit = " (difference in points)" if m == "success" else ""
-        out.write(f"\n### {m}{unit}\n\n" if fmt == "markdown" else f"\n{m}{unit}:\n")
+        out.write(format_heading(f"{m}{unit}", fmt))
         rows = []
         for r in grp.to_dict("records"):
             low, high = float(r["ci_low"]), float(r["ci_high"])
             ci = (
-                "—"
+                MISSING
                 if math.isnan(low)
                 else f"[{_value(m, low, signed=True)}, {_value(m, high, signed=True)}]"
             )
@@ -512,5 +511,5 @@ def format_paired(table: pd.DataFrame, fmt: str = "text") -> str:
                     str(r["verdict"]),
                 ]
             )
-        out.write(_table(headers, rows, fmt))
+        out.write(format_table(headers, rows, fmt))
     return out.getvalue()

@@ -103,6 +103,14 @@ def _approx(rep: Replay, t: int) -> bool:
     return rep.approximate_from is not None and t >= rep.approximate_from
 
 
+def _cell_size(rep: Replay, fps: float, cell: int | None) -> int:
+    """Pixels per cell of a drawing of ``rep`` (``cell`` or the default), once ``fps`` is
+    checked."""
+    if fps <= 0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    return cell or default_cell_size(*rep.grid.shape)
+
+
 # -- GIF -----------------------------------------------------------------------------------
 
 
@@ -147,11 +155,9 @@ def render_gif(
     hold : float
         Extra seconds the last frame stays before the loop restarts.
     """
-    if fps <= 0:
-        raise ValueError(f"fps must be positive, got {fps}")
+    cs = _cell_size(rep, fps, cell)
     image, image_draw, image_font = _pillow()
     h, w = rep.grid.shape
-    cs = cell or default_cell_size(h, w)
     top = HEADER_PX
     font = _font(image_font, 12)
     label_font = _font(image_font, max(8, int(cs * 0.45)))
@@ -290,14 +296,43 @@ def render_svg(
     (``disappear``) fades at its arrival frame. The root element carries ``data-frames``
     and ``data-steps``. Parameters as for :func:`render_gif`.
     """
-    if fps <= 0:
-        raise ValueError(f"fps must be positive, got {fps}")
-    h, w = rep.grid.shape
-    cs = cell or default_cell_size(h, w)
-    top = HEADER_PX
+    cs = _cell_size(rep, fps, cell)
     steps = frame_steps(rep.steps, frames)
     n = len(steps)
     times, dur = _key_times(n, fps, hold)
+    out = _svg_map(rep, cs, n)
+    out += _svg_guidance(rep, cs, steps, times, dur)
+    out += _svg_entities(rep, cs, steps, times, dur)
+    # The step counter: one text per frame, each shown during its frame.
+    for k, t in enumerate(steps):
+        vis = ["1" if q == k else "0" for q in range(n)]
+        warn = ""
+        if _approx(rep, int(t)):
+            warn = f'<tspan fill="{WARN}"> · obstacles approximate</tspan>'
+        out.append(
+            f'<text x="4" y="27" fill="{TEXT}" opacity="{vis[0]}">{escape(_status(rep, int(t)))}'
+            f"{warn}{_discrete('opacity', vis, times, dur)}</text>"
+        )
+    out.append("</svg>")
+    Path(path).write_text("\n".join(out) + "\n")
+    return n
+
+
+def _glide(
+    attrs: tuple[str, str],
+    xs: Sequence[float],
+    ys: Sequence[float],
+    times: Sequence[float],
+    dur: float,
+) -> str:
+    """Linear animations of an element's two position attributes (``x``/``y``, ``cx``/``cy``)."""
+    return _linear(attrs[0], xs, times, dur) + _linear(attrs[1], ys, times, dur)
+
+
+def _svg_map(rep: Replay, cs: int, n: int) -> list[str]:
+    """The SVG root element and what never moves: header, title, grid, static obstacles."""
+    h, w = rep.grid.shape
+    top = HEADER_PX
     out: list[str] = []
     add = out.append
     add(
@@ -331,27 +366,44 @@ def render_svg(
             else:
                 c += 1
     add("</g>")
+    return out
 
-    # Guidance: each cell ever on an agent's guidance, shown while it remains.
-    if rep.guidance is not None:
-        for i in range(rep.num_agents):
-            per_frame = [
-                {(int(r), int(c)) for r, c in rep.guidance_cells(int(t))[i]}
-                if rep.present[int(t), i]
-                else set()
-                for t in steps
-            ]
-            color = _hex(_light(_agent_color(i), 0.45))
-            d = cs * 0.36
-            for r, c in sorted(set().union(*per_frame)):
-                vis = ["1" if (r, c) in f else "0" for f in per_frame]
-                anim = _discrete("opacity", vis, times, dur)
-                add(
-                    f'<rect x="{_fmt(c * cs + d)}" y="{_fmt(top + r * cs + d)}" '
-                    f'width="{_fmt(cs - 2 * d)}" height="{_fmt(cs - 2 * d)}" fill="{color}" '
-                    f'opacity="{vis[0]}">{anim}</rect>'
-                )
 
+def _svg_guidance(
+    rep: Replay, cs: int, steps: np.ndarray, times: Sequence[float], dur: float
+) -> list[str]:
+    """Each cell ever on an agent's guidance, shown while it remains (none without one)."""
+    out: list[str] = []
+    if rep.guidance is None:
+        return out
+    top = HEADER_PX
+    for i in range(rep.num_agents):
+        per_frame = [
+            {(int(r), int(c)) for r, c in rep.guidance_cells(int(t))[i]}
+            if rep.present[int(t), i]
+            else set()
+            for t in steps
+        ]
+        color = _hex(_light(_agent_color(i), 0.45))
+        d = cs * 0.36
+        for r, c in sorted(set().union(*per_frame)):
+            vis = ["1" if (r, c) in f else "0" for f in per_frame]
+            anim = _discrete("opacity", vis, times, dur)
+            out.append(
+                f'<rect x="{_fmt(c * cs + d)}" y="{_fmt(top + r * cs + d)}" '
+                f'width="{_fmt(cs - 2 * d)}" height="{_fmt(cs - 2 * d)}" fill="{color}" '
+                f'opacity="{vis[0]}">{anim}</rect>'
+            )
+    return out
+
+
+def _svg_entities(
+    rep: Replay, cs: int, steps: np.ndarray, times: Sequence[float], dur: float
+) -> list[str]:
+    """Goals (filled once reached), dynamic obstacles and agents, animated over ``steps``."""
+    top = HEADER_PX
+    out: list[str] = []
+    add = out.append
     d = cs * 0.1
     side = _fmt(cs - 2 * d)
     for i, (r, c) in enumerate(rep.goals):
@@ -372,7 +424,7 @@ def render_svg(
         add(
             f'<rect class="obstacle" x="{_fmt(xs[0])}" y="{_fmt(ys[0])}" width="{side}" '
             f'height="{side}" fill="{DYNAMIC}" stroke="{DYNAMIC_EDGE}">'
-            f"{_linear('x', xs, times, dur)}{_linear('y', ys, times, dur)}</rect>"
+            f"{_glide(('x', 'y'), xs, ys, times, dur)}</rect>"
         )
 
     rad = cs * 0.38
@@ -386,29 +438,16 @@ def render_svg(
             label = (
                 f'<text x="{_fmt(xs[0])}" y="{_fmt(ys[0])}" fill="#ffffff" text-anchor="middle" '
                 f'dominant-baseline="central" font-size="{int(cs * 0.45)}">{i}'
-                f"{_linear('x', xs, times, dur)}{_linear('y', ys, times, dur)}</text>"
+                f"{_glide(('x', 'y'), xs, ys, times, dur)}</text>"
             )
         add(
             f'<g class="agent" data-agent="{i}" opacity="{vis[0]}">'
             f"{_discrete('opacity', vis, times, dur)}"
             f'<circle cx="{_fmt(xs[0])}" cy="{_fmt(ys[0])}" r="{_fmt(rad)}" fill="{color}" '
             f'stroke="{_hex(_dark(color))}">'
-            f"{_linear('cx', xs, times, dur)}{_linear('cy', ys, times, dur)}</circle>{label}</g>"
+            f"{_glide(('cx', 'cy'), xs, ys, times, dur)}</circle>{label}</g>"
         )
-
-    # The step counter: one text per frame, each shown during its frame.
-    for k, t in enumerate(steps):
-        vis = ["1" if q == k else "0" for q in range(n)]
-        warn = ""
-        if _approx(rep, int(t)):
-            warn = f'<tspan fill="{WARN}"> · obstacles approximate</tspan>'
-        add(
-            f'<text x="4" y="27" fill="{TEXT}" opacity="{vis[0]}">{escape(_status(rep, int(t)))}'
-            f"{warn}{_discrete('opacity', vis, times, dur)}</text>"
-        )
-    add("</svg>")
-    Path(path).write_text("\n".join(out) + "\n")
-    return n
+    return out
 
 
 def render(rep: Replay, path: str | Path, **options: Any) -> int:

@@ -6,17 +6,24 @@ import base64
 import html
 import io
 import math
-import re
-import tomllib
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from mapfbench.results import RUN_KEY, RUNS_FILE, read_metadata, read_results
+from mapfbench.resultsets import (
+    Results,
+    ResultSet,
+    Source,
+    applicable,
+    load_results,
+    run_agents,
+    success_values,
+)
+from mapfbench.texttable import MISSING
 
 __all__ = [
     "FORMATS",
@@ -41,6 +48,8 @@ MULTI_PER_FIGURE = 3
 """Multi-robot scenarios per figure (the paper's figure has three columns)."""
 SINGLE_PER_FIGURE = 9
 """Single-robot scenarios per moving-cost figure (the paper's table has nine groups)."""
+MULTI_TITLE = "Multi-robot: robots reached per time step and flowtime — "
+SINGLE_TITLE = "Single robot: moving cost per solver — "
 
 
 @dataclass(frozen=True)
@@ -75,149 +84,29 @@ METRICS = (
 )
 
 
-# -- loading several directories -----------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Source:
-    """One results directory of a report."""
-
-    path: Path
-    runs: int
-    metadata: dict[str, Any]
-    renamed: dict[str, str] = field(default_factory=dict)
-    """Solver labels shown under another name (``label@tag``) to keep directories apart."""
-
-
-@dataclass(frozen=True)
-class ResultSet:
-    """Runs and agents of one or more results directories, combined."""
-
-    runs: pd.DataFrame
-    agents: pd.DataFrame
-    sources: tuple[Source, ...] = ()
-
-
-def load_results(directories: str | Path | Sequence[str | Path]) -> ResultSet:
-    """Read and combine results directories (for example a baseline and a new solver's run).
-
-    Runs of different directories sit side by side. Where two directories hold the same run
-    (scenario, instance, solver), that solver's label gets the directory as a suffix in each
-    of them (``astar@old``, ``astar@new``; the position ``@1``, ``@2`` where names repeat),
-    so both stay in the report as separate columns.
-
-    Raises
-    ------
-    FileNotFoundError
-        If a directory holds no results.
-    """
-    dirs = (
-        [Path(directories)]
-        if isinstance(directories, (str, Path))
-        else list(map(Path, directories))
-    )
-    if not dirs:
-        raise FileNotFoundError("no results directory given")
-    loaded = [(d, *read_results(d)) for d in dirs]
-    names = [d.name or str(d) for d in dirs]
-    tags = names if len(set(names)) == len(names) else [str(i + 1) for i in range(len(dirs))]
-    owners: dict[tuple[Any, ...], list[int]] = {}
-    for k, (_, runs, _) in enumerate(loaded):
-        if runs.empty:
-            continue
-        for key in zip(*(runs[c] for c in RUN_KEY), strict=True):
-            owners.setdefault(tuple(key), []).append(k)
-    clash = {str(key[2]) for key, ks in owners.items() if len(ks) > 1}
-    runs_out, agents_out, sources = [], [], []
-    for k, (d, runs, agents) in enumerate(loaded):
-        present = set(map(str, runs["solver"])) if not runs.empty else set()
-        renamed = {s: f"{s}@{tags[k]}" for s in sorted(clash & present)}
-        if renamed:
-            runs = runs.assign(solver=runs["solver"].replace(renamed))
-            if not agents.empty:
-                agents = agents.assign(solver=agents["solver"].replace(renamed))
-        meta = read_metadata(d / RUNS_FILE) if (d / RUNS_FILE).exists() else {}
-        sources.append(Source(d, len(runs), meta, renamed))
-        runs_out.append(runs)
-        agents_out.append(agents)
-    runs_all = _concat(runs_out)
-    agents_all = _concat(agents_out)
-    if not runs_all.empty and "scenario" in runs_all:
-        rank = _scenario_rank(runs_all["scenario"], sources)
-        runs_all = (
-            runs_all.assign(_rank=runs_all["scenario"].map(rank))
-            .sort_values(["_rank", "instance", "solver"], kind="stable")
-            .drop(columns="_rank")
-            .reset_index(drop=True)
-        )
-    return ResultSet(runs_all, agents_all, tuple(sources))
-
-
-def _natural_key(text: str) -> list[Any]:
-    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", text)]
-
-
-def _suite_scenarios(meta: dict[str, Any]) -> list[str]:
-    """Scenario names in the order of the suite file named in the provenance, if readable."""
-    path = meta.get("suite_file")
-    if not path:
-        return []
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError):
-        return []
-    scen = data.get("scenario", [])
-    return [str(s["name"]) for s in scen if isinstance(s, dict) and "name" in s]
-
-
-def _scenario_rank(scenarios: pd.Series, sources: Sequence[Source]) -> dict[str, int]:
-    """Suite-file order where the suite is at hand, then natural order (``x-50`` before
-    ``x-100``): the order of the paper's tables rather than the alphabet."""
-    order: list[str] = []
-    for src in sources:
-        order += [s for s in _suite_scenarios(src.metadata) if s not in order]
-    rest = sorted(set(map(str, scenarios)) - set(order), key=_natural_key)
-    return {s: i for i, s in enumerate([*order, *rest])}
-
-
-def _concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
-    frames = [f for f in frames if len(f.columns)]
-    if not frames:
-        return pd.DataFrame()
-    return pd.concat(frames, ignore_index=True, sort=False)
-
-
-def _as_results(results: str | Path | Sequence[str | Path] | ResultSet) -> ResultSet:
-    return results if isinstance(results, ResultSet) else load_results(results)
-
-
 # -- tables --------------------------------------------------------------------------------
 
 
-def summarize(results: str | Path | Sequence[str | Path] | ResultSet) -> pd.DataFrame:
+def summarize(results: Results) -> pd.DataFrame:
     """Long table: one row per (scenario, solver, metric) with ``mean``, ``std``, ``n``.
 
-    ``results`` is a results directory, several of them (see :func:`load_results`) or a
-    :class:`ResultSet`. Success rate counts every run of the group (a timeout or error is a
-    failure; ``not_applicable`` runs are left out); the other metrics use the runs (or the
-    agents) that have the value: moving cost and detour over agents that reached their goal,
-    as the paper does ("calculated by only considering the successful cases"). Standard
-    deviations are population ones (ddof 0).
+    ``results`` is a results directory, several of them (see
+    :func:`mapfbench.resultsets.load_results`) or a :class:`~mapfbench.resultsets.ResultSet`.
+    Success rate counts every run of the group (a timeout or error is a failure;
+    ``not_applicable`` runs are left out); the other metrics use the runs (or the agents)
+    that have the value: moving cost and detour over agents that reached their goal, as the
+    paper does ("calculated by only considering the successful cases"). Standard deviations
+    are population ones (ddof 0).
     """
-    rs = _as_results(results)
+    rs = load_results(results)
     runs, agents = rs.runs, rs.agents
     rows = []
     if runs.empty:
         return pd.DataFrame(columns=["scenario", "solver", "metric", "mean", "std", "n"])
-    runs = runs[runs["status"] != "not_applicable"]
+    runs = applicable(runs)
     order = {s: i for i, s in enumerate(dict.fromkeys(runs["scenario"]))}
     for (scenario, solver), grp in runs.groupby(["scenario", "solver"], sort=False):
-        agrp = (
-            agents[(agents["scenario"] == scenario) & (agents["solver"] == solver)]
-            if not agents.empty
-            else agents
-        )
+        agrp = run_agents(agents, scenario, solver)
         if not agrp.empty and "reached" in agrp:
             agrp = agrp[agrp["reached"].astype(bool)]
         for m in METRICS:
@@ -225,7 +114,7 @@ def summarize(results: str | Path | Sequence[str | Path] | ResultSet) -> pd.Data
             if m.column not in src:
                 values = np.array([], dtype=float)
             elif m.key == "success_rate":
-                values = src[m.column].fillna(False).astype(float).to_numpy()
+                values = success_values(src[m.column])
             else:
                 values = pd.to_numeric(src[m.column], errors="coerce").dropna().to_numpy(float)
             rows.append(
@@ -247,7 +136,7 @@ def summarize(results: str | Path | Sequence[str | Path] | ResultSet) -> pd.Data
 
 def _cell_text(m: Metric, mean: float, std: float) -> str:
     if math.isnan(mean):
-        return "—"
+        return MISSING
     text = m.fmt.format(mean)
     if m.std_fmt and not math.isnan(std):
         text += f" ({m.std_fmt.format(std)})"
@@ -259,7 +148,8 @@ class _Table:
     metric: Metric
     solvers: list[str]
     rows: list[tuple[str, list[tuple[str, bool] | None]]]
-    """Per scenario: per solver (text, best) or None where the solver has no runs."""
+    """Per scenario: per solver (text, shown in bold as the best) or None where the solver
+    has no runs."""
 
 
 def _tables(summary: pd.DataFrame) -> Iterator[_Table]:
@@ -285,7 +175,8 @@ def _tables(summary: pd.DataFrame) -> Iterator[_Table]:
                 if s in cells.index:
                     mean, std = float(cells.at[s, "mean"]), float(cells.at[s, "std"])
                     tie = best is not None and not math.isnan(mean) and mean == means[best]
-                    row.append((_cell_text(m, mean, std), tie))
+                    text = _cell_text(m, mean, std)
+                    row.append((text, tie and text != MISSING))
                 else:
                     row.append(None)
             rows.append((sc, row))
@@ -302,9 +193,7 @@ def format_markdown(summary: pd.DataFrame) -> str:
         out.write("| scenario | " + " | ".join(table.solvers) + " |\n")
         out.write("|---|" + "---|" * len(table.solvers) + "\n")
         for sc, row in table.rows:
-            cells = [
-                "" if c is None else (f"**{c[0]}**" if c[1] and c[0] != "—" else c[0]) for c in row
-            ]
+            cells = ["" if c is None else (f"**{c[0]}**" if c[1] else c[0]) for c in row]
             out.write(f"| {sc} | " + " | ".join(cells) + " |\n")
         out.write("\n")
     return out.getvalue()
@@ -334,7 +223,7 @@ def _chunks(items: list[str], size: int) -> list[list[str]]:
 
 
 def make_figures(
-    results: str | Path | Sequence[str | Path] | ResultSet,
+    results: Results,
 ) -> list[tuple[str, str, tuple[str, ...], Any]]:
     """The report's matplotlib figures as ``(name, title, scenarios, Figure)``.
 
@@ -351,30 +240,28 @@ def make_figures(
     from mapfbench import figures as fg
 
     fg.require_matplotlib()
-    rs = _as_results(results)
+    rs = load_results(results)
     runs, agents = rs.runs, rs.agents
     if runs.empty:
         return []
-    applicable = runs[runs["status"] != "not_applicable"]
-    colors = fg.solver_colors(list(dict.fromkeys(map(str, applicable["solver"]))))
-    scenarios = list(dict.fromkeys(map(str, applicable["scenario"])))
+    counted = applicable(runs)
+    colors = fg.solver_colors(list(dict.fromkeys(map(str, counted["solver"]))))
+    scenarios = list(dict.fromkeys(map(str, counted["scenario"])))
     multi = [s for s in scenarios if fg.is_multi_robot(runs, agents, s)]
     single = [s for s in scenarios if s not in multi]
+    kinds = (
+        ("multi-robot", multi, MULTI_PER_FIGURE, fg.multi_robot_figure, MULTI_TITLE),
+        ("single-robot", single, SINGLE_PER_FIGURE, fg.single_robot_figure, SINGLE_TITLE),
+    )
     out = []
-    for k, group in enumerate(_chunks(multi, MULTI_PER_FIGURE), 1):
-        fig = fg.multi_robot_figure(runs, agents, group, colors)
-        title = "Multi-robot: robots reached per time step and flowtime — " + ", ".join(group)
-        out.append((f"multi-robot-{k}", title, tuple(group), fig))
-    for k, group in enumerate(_chunks(single, SINGLE_PER_FIGURE), 1):
-        fig = fg.single_robot_figure(runs, agents, group, colors)
-        title = "Single robot: moving cost per solver — " + ", ".join(group)
-        out.append((f"single-robot-{k}", title, tuple(group), fig))
+    for stem, names, size, draw, title in kinds:
+        for k, group in enumerate(_chunks(names, size), 1):
+            fig = draw(runs, agents, group, colors)
+            out.append((f"{stem}-{k}", title + ", ".join(group), tuple(group), fig))
     return out
 
 
-def draw_figures(
-    results: str | Path | Sequence[str | Path] | ResultSet, *, dpi: int = 110
-) -> list[FigureImage]:
+def draw_figures(results: Results, *, dpi: int = 110) -> list[FigureImage]:
     """:func:`make_figures` rendered to PNG bytes."""
     out = []
     for name, title, scenarios, fig in make_figures(results):
@@ -479,7 +366,7 @@ def format_html(
             for c in row:
                 if c is None:
                     out.write("<td></td>")
-                elif c[1] and c[0] != "—":
+                elif c[1]:
                     out.write(f"<td><b>{esc(c[0])}</b></td>")
                 else:
                     out.write(f"<td>{esc(c[0])}</td>")
@@ -510,7 +397,7 @@ class ReportOutput:
 
 
 def build_report(
-    results: str | Path | Sequence[str | Path] | ResultSet,
+    results: Results,
     fmt: str = "markdown",
     *,
     out: str | Path | None = None,
@@ -537,7 +424,7 @@ def build_report(
 
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
-    rs = _as_results(results)
+    rs = load_results(results)
     summary = summarize(rs)
     out_path = Path(out) if out is not None else None
     fig_dir = Path(figures_dir) if figures_dir is not None else None

@@ -223,3 +223,15 @@ def test_offsetting_changes_pass_on_the_means_and_fail_per_run(tmp_path):
     cmp = compare_results(b, n, per_run=True)
     assert [(r.instance, r.metric) for r in cmp.regressions] == [(0, "flowtime")]
     assert _cli(str(b), str(n), "--per-run", "--metric", "flowtime:2").exit_code == 0
+
+
+def test_every_metric_name_reads_the_column_of_its_check():
+    from mapfbench.compare import CHECKS, METRIC_COLUMNS
+
+    by_name = {c.name: c.column for c in CHECKS}
+    for name, column in METRIC_COLUMNS.items():
+        canon = parse_metric_option(name)[0]
+        assert column == by_name[canon], name
+    assert METRIC_COLUMNS["detour"] == "detour_pct_mean"
+    assert METRIC_COLUMNS["success_rate"] == "success"
+    assert set(by_name) <= set(METRIC_COLUMNS)

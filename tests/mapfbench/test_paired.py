@@ -450,3 +450,16 @@ def test_cli_mismatch_and_bad_options_exit_2(tmp_path):
     empty.mkdir()
     res = _cli(str(empty), "--solver", "A", "--baseline", "B")
     assert res.exit_code == 2 and "no runs.parquet" in res.output, res.output
+
+
+def test_short_metric_names_stand_for_their_run_columns(tmp_path):
+    d = _suite(tmp_path, {"s": [1.0]}, {"s": [1.2]})
+    short = ["success_rate", "moving_cost", "detour_pct", "detour", "plan_time", "step_time_ms"]
+    t = paired_differences(d, "A", "B", metrics=short, rng=_rng())
+    assert list(t["metric"].unique()) == [
+        "success",
+        "moving_cost_mean",
+        "detour_pct_mean",
+        "plan_time_s",
+        "step_time_ms_mean",
+    ]
