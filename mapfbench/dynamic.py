@@ -22,7 +22,7 @@ _NO_PRED = -9999
 
 
 class DynamicObstacles:
-    """Uncontrolled entities of DESIGN §2 (paper, section "Environments").
+    """Uncontrolled entities (paper, section "Environments"; docs/semantics.md).
 
     Each obstacle owns a fixed desired trajectory from its start to its goal and shuttles
     along it: forward to the goal, back to the start, forward again, and so on, so the

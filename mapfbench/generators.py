@@ -1,4 +1,4 @@
-"""Seeded map generators (paper, section "Environments"; DESIGN §2 "Maps") and agent placement."""
+"""Seeded map generators (paper, section "Environments"; docs/semantics.md "Maps") and agents."""
 
 from __future__ import annotations
 
@@ -304,7 +304,7 @@ def place_agents(
     avoid: np.ndarray | None = None,
     max_tries: int = 20,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Random starts and goals for ``count`` agents (DESIGN §2).
+    """Random starts and goals for ``count`` agents (docs/semantics.md, "Maps").
 
     Starts are distinct, goals are distinct, each start differs from its goal and lies in
     its goal's connected component; no start or goal is in an ``avoid`` cell (a goal may

@@ -20,7 +20,7 @@ BLOCKED = -2
 
 
 class Observation:
-    """The world at time ``t`` as a policy may observe it (DESIGN §4).
+    """The world at time ``t`` as a policy may observe it (docs/semantics.md, "What solvers see").
 
     Entities have ids: agents ``0 .. n-1`` (in problem order) and uncontrolled dynamic
     obstacles ``n .. n+m-1``. Nobody sees future positions.

@@ -27,7 +27,7 @@ def stream_rng(seed: int, stream: str) -> np.random.Generator:
 
 @dataclass(frozen=True, eq=False)
 class Problem:
-    """A MAPF instance (DESIGN §2): what every solver is given up front.
+    """A MAPF instance (docs/semantics.md): what every solver is given up front.
 
     Future positions of dynamic obstacles are not part of it; policies see their current
     positions step by step through :class:`mapfbench.observation.Observation`.
