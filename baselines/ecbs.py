@@ -5,10 +5,11 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-import time
 from collections.abc import Callable
 
-from baselines.cbs import PairSolver, split
+from baselines.cbs import PairSolver
+from baselines.conflicts import TARGET, Conflict, pair_key
+from baselines.constraints import Constraints
 from baselines.mdd import (
     CARDINAL,
     classify,
@@ -17,21 +18,8 @@ from baselines.mdd import (
     min_vertex_cover,
     min_weighted_vertex_cover,
 )
-from baselines.spacetime import (
-    TARGET,
-    Conflict,
-    ConflictTable,
-    Constraints,
-    Counters,
-    Env,
-    check_problem,
-    plan_path,
-    run_tree_search,
-    to_positions,
-)
-from mapfbench.grid import Position
-from mapfbench.problem import Problem
-from mapfbench.solvers import NoSolution, Planner
+from baselines.spacetime import plan_path
+from baselines.treesearch import Root, Run, Tree, TreeSearch, kept_conflicts, split
 
 __all__ = ["ECBS"]
 
@@ -171,7 +159,7 @@ class _Focal:
         return None
 
 
-class ECBS(Planner):
+class ECBS(TreeSearch):
     """Bounded-suboptimal CBS (Barer et al. 2014) with the high level of EECBS (Li, Ruml
     and Koenig 2021): the returned sum of costs is at most ``w`` times the optimum.
 
@@ -196,6 +184,8 @@ class ECBS(Planner):
     Both prioritize cardinal conflicts (MDDs, when a path is its agent's shortest),
     bypass (adopt a child's path into the parent when it has fewer conflicts and stays
     within the bounds) and split target conflicts by target reasoning, as EECBS does.
+    Besides the counters of every tree search, :meth:`stats` reports ``lb``, the lower
+    bound on the optimum.
 
     Parameters
     ----------
@@ -224,6 +214,9 @@ class ECBS(Planner):
         holds. Applied every time, flex drains the slack early and hurts (measured).
     """
 
+    label = "ECBS"
+    extra_stats = ("lb",)
+
     def __init__(
         self,
         *,
@@ -245,171 +238,125 @@ class ECBS(Planner):
         self.explicit = bool(explicit)
         self.bypass = bool(bypass)
         self.prioritize = bool(prioritize)
-        self._stats: dict[str, float | int] = {}
 
-    def stats(self) -> dict[str, float | int]:
-        """``hl_expanded``, ``hl_generated``, ``ll_expanded``, ``ll_searches``,
-        ``bypasses``, ``lb`` (the lower bound on the optimum) and, when solved, ``cost``."""
-        return dict(self._stats)
+    def tree(self, run: Run, root: Root) -> _Search:
+        return _Search(self, run, root)
 
-    def plan(self, problem: Problem, deadline: float | None = None) -> list[list[Position]]:
-        """A plan whose sum of costs is at most ``w`` times the optimum.
 
-        Raises
-        ------
-        NoSolution
-            If a goal is unreachable, goals coincide in ``stay`` mode, an exhaustive
-            search proves a tiny instance unsolvable, or the constraint tree is exhausted
-            (no plan within ``max_steps``).
-        TimeoutError
-            When ``deadline`` passes.
-        """
-        stats: dict[str, float | int] = {
-            "hl_expanded": 0,
-            "hl_generated": 0,
-            "ll_expanded": 0,
-            "ll_searches": 0,
-            "bypasses": 0,
-            "lb": 0,
-        }
-        self._stats = stats
-        return run_tree_search(self._search, problem, deadline, stats)
+class _Search(Tree[_Node]):
+    """One ECBS run: CLEANUP on ``LB(N)``, OPEN on ``f^`` (EES) and FOCAL by conflicts."""
 
-    # -- the search ------------------------------------------------------------------------
-    def _search(
-        self,
-        problem: Problem,
-        deadline: float | None,
-        counters: Counters,
-        stats: dict[str, float | int],
-    ) -> list[list[Position]]:
-        check_problem(problem)
-        env = Env(problem)
-        name = problem.name or "instance"
-        n = env.n
-        w = self.w
-        if n == 0:
-            stats["cost"] = 0
-            return []
-        N = env.cells
-        cat = ConflictTable(env)
-        cons = [Constraints(env.goals[i], N) for i in range(n)]
-        paths: list[tuple[int, ...]] = []
-        fmins: list[int] = []
-        conflicts: list[Conflict] = []
-        for i in range(n):
-            r = plan_path(env, i, cons[i], cat=cat, w=w, deadline=deadline, counters=counters)
-            if r is None:
-                raise NoSolution(
-                    f"{name}: agent {i} cannot reach its goal within max_steps={env.horizon}"
-                )
-            paths.append(r[0])
-            fmins.append(r[1])
-            cat.add(i, r[0])
-            conflicts.extend(cat.detect(i))
-        conflicts.sort()
-        root = _Node(
-            {i: (paths[i], cons[i], fmins[i]) for i in range(n)},
-            sum(len(p) - 1 for p in paths),
-            sum(fmins),
-            conflicts,
+    planner: ECBS
+
+    def __init__(self, planner: ECBS, run: Run, root: Root) -> None:
+        super().__init__(planner, run)
+        self.errors = [0.0, 0.0, 0]  # sum of cost errors, of distance errors, count
+        self.dep: dict[tuple[Constraints, Constraints], bool] = {}
+        self.opt_paths: dict[Constraints, tuple[int, ...]] = {}
+        wdg = planner.heuristic == "wdg"
+        self.pairs = PairSolver(run.env, run.counters, weighted=True) if wdg else None
+        self.tie = itertools.count()
+        self.cleanup: list[tuple[int, int, _Node]] = []
+        self.open: list[tuple[int, int, int, _Node]] = []
+        self.focal = _Focal((lambda nd: nd.fhat) if planner.explicit else (lambda nd: nd.cost))
+        n = run.env.n
+        node = _Node(
+            {i: (root.paths[i], root.cons[i], root.fmins[i]) for i in range(n)},
+            root.cost,
+            sum(root.fmins),
+            root.conflicts,
             None,
         )
-        self._errors = [0.0, 0.0, 0]  # sum of cost errors, of distance errors, count
-        self._dep: dict[tuple[Constraints, Constraints], bool] = {}
-        self._opt_paths: dict[Constraints, tuple[int, ...]] = {}
-        self._pairs = PairSolver(env, counters, weighted=True) if self.heuristic == "wdg" else None
+        self._push(node)
+        self.LB = node.lb
+        self.stats["lb"] = self.LB
+        self.source = "focal"  # where the last popped node came from
+        self.view: _View  # the last popped node's full lists
 
-        tie = itertools.count()
-        cleanup: list[tuple[int, int, _Node]] = []
-        open_: list[tuple[int, int, int, _Node]] = []
-        focal = _Focal((lambda nd: nd.fhat) if self.explicit else (lambda nd: nd.cost))
+    def _push(self, node: _Node, new: bool = True) -> None:
+        if new:
+            self.stats["hl_generated"] += 1
+        heapq.heappush(self.cleanup, (node.lb, next(self.tie), node))
+        if self.planner.explicit:
+            heapq.heappush(self.open, (node.fhat, len(node.conflicts), next(self.tie), node))
+        self.focal.add(node)
 
-        def push(node: _Node, new: bool = True) -> None:
-            if new:
-                stats["hl_generated"] += 1
-            heapq.heappush(cleanup, (node.lb, next(tie), node))
-            if self.explicit:
-                heapq.heappush(open_, (node.fhat, len(node.conflicts), next(tie), node))
-            focal.add(node)
-
-        push(root)
-        LB = root.lb
-        while True:
-            if deadline is not None and time.perf_counter() > deadline:
-                stats["lb"] = LB
-                raise TimeoutError(
-                    f"ECBS passed the deadline after {stats['hl_expanded']} expansions "
-                    f"(lower bound {LB})"
-                )
-            while cleanup and cleanup[0][2].closed:
-                heapq.heappop(cleanup)
-            if not cleanup:
-                stats["lb"] = LB
-                raise NoSolution(
-                    f"{name}: ECBS exhausted its constraint tree: no plan within "
-                    f"max_steps={env.horizon}"
-                )
-            LB = max(LB, cleanup[0][0])
-            stats["lb"] = LB
-            limit = w * LB + _EPS
-            if self.explicit:
-                while open_[0][3].closed:
-                    heapq.heappop(open_)
-                focal.set_bound(math.floor(w * open_[0][0] + _EPS))
-                best = focal.top()
-                if best is not None and best.cost <= limit:
-                    node, source = best, "focal"
-                elif open_[0][3].cost <= limit:
-                    node, source = open_[0][3], "open"
-                else:
-                    node, source = cleanup[0][2], "cleanup"
+    def pop(self) -> _Node | None:
+        cleanup, open_, focal = self.cleanup, self.open, self.focal
+        while cleanup and cleanup[0][2].closed:
+            heapq.heappop(cleanup)
+        if not cleanup:
+            return None
+        self.LB = LB = max(self.LB, cleanup[0][0])
+        self.stats["lb"] = LB
+        w = self.w
+        limit = w * LB + _EPS
+        if self.planner.explicit:
+            while open_[0][3].closed:
+                heapq.heappop(open_)
+            focal.set_bound(math.floor(w * open_[0][0] + _EPS))
+            best = focal.top()
+            if best is not None and best.cost <= limit:
+                node, source = best, "focal"
+            elif open_[0][3].cost <= limit:
+                node, source = open_[0][3], "open"
             else:
-                focal.set_bound(math.floor(limit))
-                best = focal.top()
-                node, source = (best, "focal") if best is not None else (cleanup[0][2], "cleanup")
-            node.closed = True
-            view = _View(node, n)
-            if not node.conflicts:
-                stats["cost"] = node.cost
-                return to_positions(env, view.paths)
-            if (
-                self.heuristic != "none"
-                and not node.h_done
-                and (source == "cleanup" or node.parent is None)
-            ):
-                node.h_done = True
-                lb = self._informed_lb(env, view, deadline, counters)
-                if lb is None:
-                    continue  # no solution below this node: prune it
-                if lb > node.lb:
-                    node.lb = lb
-                    node.fhat = max(node.fhat, lb)
-                    node.closed = False
-                    push(node, new=False)
-                    continue
-            stats["hl_expanded"] += 1
-            cat.sync(view.paths)
-            kids = self._expand(env, view, source, cat, LB, deadline, counters, stats)
-            if kids is None:  # a bypass made the node conflict-free
-                stats["cost"] = node.cost
-                return to_positions(env, view.paths)
-            for kid in kids:
-                push(kid)
-            if kids:
-                self._learn(node, kids)
+                node, source = cleanup[0][2], "cleanup"
+        else:
+            focal.set_bound(math.floor(limit))
+            best = focal.top()
+            node, source = (best, "focal") if best is not None else (cleanup[0][2], "cleanup")
+        node.closed = True
+        self.source = source
+        self.view = _View(node, self.env.n)
+        return node
 
-    # -- pieces ------------------------------------------------------------------------------
-    def _informed_lb(
-        self, env: Env, view: _View, deadline: float | None, counters: Counters
-    ) -> int | None:
+    def ready(self, node: _Node) -> bool:
+        if (
+            self.planner.heuristic != "none"
+            and not node.h_done
+            and (self.source == "cleanup" or node.parent is None)
+        ):
+            node.h_done = True
+            lb = self._informed_lb(self.view)
+            if lb is None:
+                return False  # no solution below this node: prune it
+            if lb > node.lb:
+                node.lb = lb
+                node.fhat = max(node.fhat, lb)
+                node.closed = False
+                self._push(node, new=False)
+                return False
+        return True
+
+    def expand(self, node: _Node) -> list[_Node] | None:
+        self.cat.sync(self.view.paths)
+        return self._expand(self.view)
+
+    def push_kids(self, node: _Node, kids: list[_Node]) -> None:
+        for kid in kids:
+            self._push(kid)
+        if kids:
+            self._learn(node, kids)
+
+    def paths(self, node: _Node) -> list[tuple[int, ...]]:
+        return self.view.paths
+
+    def progress(self) -> str:
+        return f" (lower bound {self.LB})"
+
+    def _informed_lb(self, view: _View) -> int | None:
         """Sum of the agents' optimal costs plus the WDG or DG cover (admissible for the
         node), or None when some pair has no joint plan (the node can be pruned)."""
+        env = self.env
         fmins = view.fmins
-        opt_paths = self._opt_paths
+        opt_paths = self.opt_paths
         for i, c in enumerate(view.cons):
             if c.opt is None:
-                r = plan_path(env, i, c, lower=fmins[i], deadline=deadline, counters=counters)
+                # alone (no table) and optimal (w = 1): the agent's own lower bound
+                r = plan_path(
+                    env, i, c, lower=fmins[i], deadline=self.deadline, counters=self.counters
+                )
                 # the node holds a path for i under c, so an optimal one exists
                 assert r is not None
                 c.opt = len(r[0]) - 1
@@ -418,13 +365,13 @@ class ECBS(Planner):
                 # tighter lower bounds also help the children's searches
                 view.set(i, view.paths[i], c, c.opt)
         cons = view.cons
-        if self._pairs is not None:  # WDG: pairwise extra costs from two-agent CBS
+        if self.pairs is not None:  # WDG: pairwise extra costs from two-agent CBS
             weights: dict[tuple[int, int], int] = {}
             for cf in view.node.conflicts:
-                a, b = (cf[2], cf[3]) if cf[2] < cf[3] else (cf[3], cf[2])
+                a, b = pair_key(cf)
                 if (a, b) in weights:
                     continue
-                d = self._pairs.delta(
+                d = self.pairs.delta(
                     a,
                     b,
                     opt_paths[cons[a]],
@@ -432,7 +379,7 @@ class ECBS(Planner):
                     cons[a],
                     cons[b],
                     False,
-                    deadline,
+                    self.deadline,
                 )
                 if d == math.inf:
                     return None  # the pair has no joint plan within the horizon
@@ -440,24 +387,24 @@ class ECBS(Planner):
             return sum(fmins) + min_weighted_vertex_cover(weights)
         edges = set()
         for cf in view.node.conflicts:
-            a, b = (cf[2], cf[3]) if cf[2] < cf[3] else (cf[3], cf[2])
+            a, b = pair_key(cf)
             if (a, b) in edges:
                 continue
             key = (cons[a], cons[b])
-            dep = self._dep.get(key)
+            dep = self.dep.get(key)
             if dep is None:
                 la = mdd_levels(env, a, cons[a], fmins[a])
                 lb = mdd_levels(env, b, cons[b], fmins[b])
                 assert la is not None and lb is not None
                 dep = dependent(env, a, la, cons[a], b, lb, cons[b])
-                self._dep[key] = dep
+                self.dep[key] = dep
             if dep:
                 edges.add((a, b))
         return sum(fmins) + min_vertex_cover(edges)
 
     def _cost_to_go(self, conflicts: int) -> int:
         """Online estimate of the cost of resolving ``conflicts`` conflicts (EECBS)."""
-        sum_c, sum_d, count = self._errors
+        sum_c, sum_d, count = self.errors
         if count < 1:
             return 0
         if count <= sum_d:
@@ -470,13 +417,14 @@ class ECBS(Planner):
 
     def _learn(self, parent: _Node, kids: list[_Node]) -> None:
         best = min(kids, key=lambda k: (k.fhat, len(k.conflicts)))
-        self._errors[0] += best.cost - parent.cost
-        self._errors[1] += 1 + len(best.conflicts) - len(parent.conflicts)
-        self._errors[2] += 1
+        self.errors[0] += best.cost - parent.cost
+        self.errors[1] += 1 + len(best.conflicts) - len(parent.conflicts)
+        self.errors[2] += 1
 
-    def _choose(self, env: Env, view: _View, source: str) -> Conflict:
+    def _choose(self, view: _View) -> Conflict:
+        env, source = self.env, self.source
         conflicts = view.node.conflicts
-        if not self.prioritize:
+        if not self.planner.prioritize:
             return min(conflicts)
         paths, cons, fmins = view.paths, view.cons, view.fmins
         best = conflicts[0]
@@ -499,45 +447,24 @@ class ECBS(Planner):
                     break  # an earliest cardinal conflict cannot be beaten
         return best
 
-    def _expand(
-        self,
-        env: Env,
-        view: _View,
-        source: str,
-        cat: ConflictTable,
-        LB: int,
-        deadline: float | None,
-        counters: Counters,
-        stats: dict[str, float | int],
-    ) -> list[_Node] | None:
+    def _expand(self, view: _View) -> list[_Node] | None:
         """Children of the viewed node, after bypasses; None if a bypass solved it."""
-        w = self.w
+        w, LB, source = self.w, self.LB, self.source
         node = view.node
         while True:
-            conflict = self._choose(env, view, source)
+            conflict = self._choose(view)
             kids = []
             pair = (conflict[2], conflict[3])
             # target conflicts repeat on a pair by nature (target reasoning handles them)
             streak = node.streak + 1 if pair == node.pair and conflict[1] != TARGET else 1
-            for agent, changed in split(env, view.cons, conflict):
+            for agent, changed in split(self.env, view.cons, conflict):
                 other = pair[1] if agent == pair[0] else pair[0]
-                kid = self._child(
-                    env,
-                    view,
-                    agent,
-                    changed,
-                    other,
-                    streak >= FLEX_STREAK,
-                    cat,
-                    LB,
-                    deadline,
-                    counters,
-                )
+                kid = self._child(view, agent, changed, other, streak >= FLEX_STREAK)
                 if kid is not None:
                     kid.pair = pair
                     kid.streak = streak
                     kids.append(kid)
-            if self.bypass and source != "cleanup":
+            if self.planner.bypass and source != "cleanup":
                 adopt = None
                 for kid in kids:
                     agent = next(iter(kid.delta))
@@ -554,12 +481,12 @@ class ECBS(Planner):
                         break
                 if adopt is not None:
                     kid, agent, path = adopt
-                    stats["bypasses"] += 1
+                    self.stats["bypasses"] += 1
                     # the kid's path satisfies the node's constraints (a subset of its own)
                     view.set(agent, path, view.cons[agent], view.fmins[agent])
                     node.conflicts = kid.conflicts
                     node.cost = kid.cost
-                    cat.sync(view.paths)
+                    self.cat.sync(view.paths)
                     if not node.conflicts:
                         return None
                     continue
@@ -569,54 +496,31 @@ class ECBS(Planner):
 
     def _child(
         self,
-        env: Env,
         view: _View,
         agent: int,
         changed: dict[int, Constraints],
         other: int,
         use_flex: bool,
-        cat: ConflictTable,
-        LB: int,
-        deadline: float | None,
-        counters: Counters,
     ) -> _Node | None:
         """The kid that replans ``agent`` (split from ``other``) under ``changed``."""
         node = view.node
+        cat = self.cat
         new_cons = changed[agent]
-        cat.sync(view.paths)
-        old = view.paths[agent]
-        cat.remove(agent)
-
-        def plan(flex: int) -> tuple[tuple[int, ...], int] | None:
-            return plan_path(
-                env,
-                agent,
-                new_cons,
-                cat=cat,
-                w=self.w,
-                flex=flex,
-                lower=view.fmins[agent],
-                deadline=deadline,
-                counters=counters,
-            )
-
-        r = plan(0)
+        r = self.replan(view.paths, agent, new_cons, view.fmins[agent])
         if r is None:
-            cat.add(agent, old)
             return None
-        path, fmin = r
-        cat.add(agent, path)
+        old, path, fmin = r
         found = cat.detect(agent)
-        if use_flex and self.flex and any(c[2] == other or c[3] == other for c in found):
+        if use_flex and self.planner.flex and any(c[2] == other or c[3] == other for c in found):
             # Still in conflict with the agent it was split from (a symmetric conflict):
             # retry with the slack the others leave of w * LB, so the kid stays selectable.
             # keep what the node's other conflicts are estimated to cost in reserve
             reserve = self._cost_to_go(len(node.conflicts) - 1)
-            flex = math.floor(self.w * LB + _EPS) - (node.cost - (len(old) - 1)) - reserve
+            flex = math.floor(self.w * self.LB + _EPS) - (node.cost - (len(old) - 1)) - reserve
             flex = min(flex, len(path) - 1 + FLEX_STEPS)
             if flex > math.floor(self.w * fmin + _EPS):
                 cat.remove(agent)
-                r2 = plan(flex)
+                r2 = self.plan_agent(agent, new_cons, view.fmins[agent], flex)
                 assert r2 is not None  # the first path is inside the larger bound
                 cat.add(agent, r2[0])
                 found2 = cat.detect(agent)
@@ -629,9 +533,7 @@ class ECBS(Planner):
         for i, c in changed.items():
             if i != agent:
                 delta[i] = (view.paths[i], c, view.fmins[i])
-        kept = [c for c in node.conflicts if c[2] != agent and c[3] != agent]
-        kept.extend(found)
-        kept.sort()
+        kept = kept_conflicts(node.conflicts, agent, found)
         cost = node.cost - (len(old) - 1) + (len(path) - 1)
         # pathmax: the kid's solutions are some of the node's, so the node's bound holds
         lb = max(sum(view.fmins) - view.fmins[agent] + fmin, node.lb)

@@ -4,15 +4,10 @@ from __future__ import annotations
 
 import time
 
+from baselines.constraints import Constraints
+from baselines.env import Env, check_problem, to_positions
 from baselines.independent import check_seed, solver_rng
-from baselines.spacetime import (
-    Constraints,
-    Counters,
-    Env,
-    check_problem,
-    plan_path,
-    to_positions,
-)
+from baselines.spacetime import Counters, plan_path
 from mapfbench.grid import Position
 from mapfbench.problem import Problem
 from mapfbench.solvers import Planner

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from baselines.spacetime import EDGE, TARGET, Conflict, Constraints, Env
+from baselines.conflicts import EDGE, TARGET, Conflict
+from baselines.constraints import Constraints
+from baselines.env import Env
 
 __all__ = [
     "CARDINAL",

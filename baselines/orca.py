@@ -9,14 +9,16 @@ import numpy as np
 
 from baselines.independent import check_seed, solver_rng
 from baselines.orca_lp import agent_halfplanes, obstacle_halfplanes, solve_lists
-from mapfbench.grid import IDLE, MOVES
+from mapfbench.actions import IDLE, MOVES, Action
 from mapfbench.observation import BLOCKED, Observability, Observation
 from mapfbench.problem import Problem
 from mapfbench.solvers import Policy
 
 __all__ = ["DiscreteORCA"]
 
-_UNIT = MOVES[:4].astype(np.float64)
+_STEPS = [Action.UP, Action.DOWN, Action.LEFT, Action.RIGHT]
+"""The four moves, whose ids index the rows of :data:`_UNIT`."""
+_UNIT = MOVES[_STEPS].astype(np.float64)
 """Unit displacement ``(drow, dcol)`` of the four moves, by action id."""
 
 _NEVER = -2
@@ -243,7 +245,7 @@ class DiscreteORCA(Policy):
         if self.permitted_moves:
             # A move is permitted if its velocity lies in every neighbour half-plane.
             bad = nb_normals @ (_UNIT.T * vmax) > nb_offsets[:, None] + 1e-9
-            violations = np.zeros((k, 4), dtype=np.int64)
+            violations = np.zeros((k, len(_STEPS)), dtype=np.int64)
             np.add.at(violations, nb_agent, bad)
             permitted = violations == 0
         chosen = self._discretize(vel, pos[agents], permitted)
@@ -316,7 +318,7 @@ class DiscreteORCA(Policy):
         k = len(agents)
         cells = pos[:, 0] * self._width + pos[:, 1]
         here = self._dist[agents, cells]
-        nxt = self._table[cells]  # (k, 4), -1 where blocked
+        nxt = self._table[cells]  # (k, moves), -1 where blocked
         there = self._dist[agents[:, None], np.maximum(nxt, 0)]
         succ = (nxt >= 0) & (there == (here - 1)[:, None]) & (here > 0)[:, None]
         direction = succ.astype(np.float64) @ _UNIT
@@ -325,7 +327,7 @@ class DiscreteORCA(Policy):
         # keep going straight if that is one of them, else pick one at random.
         single = norm < 1.0
         if single.any():
-            score = np.where(succ, 1.0 + own @ _UNIT.T + 0.5 * self._rng.random((k, 4)), -1.0)
+            score = np.where(succ, 1.0 + own @ _UNIT.T + 0.5 * self._rng.random(succ.shape), -1.0)
             direction[single] = _UNIT[np.argmax(score[single], axis=1)]
             norm[single] = 1.0
         pref = direction * (self.max_speed / norm)[:, None]
@@ -342,7 +344,7 @@ class DiscreteORCA(Policy):
     ) -> np.ndarray:
         """Moves from velocities: by angle, off static obstacles, Idle when slow."""
         cells = pos[:, 0] * self._width + pos[:, 1]
-        dots = vel @ _UNIT.T  # (k, 4)
+        dots = vel @ _UNIT.T  # (k, moves)
         free = self._table[cells] >= 0
         rows = np.arange(len(vel))
         by_angle = np.argmax(dots, axis=1)

@@ -44,21 +44,13 @@ class _SolveTimer:
         self.constraints = 0
         self._solve = orca_module.solve_lists
 
-    def __call__(
-        self,
-        nx: list[float],
-        ny: list[float],
-        b: list[float],
-        num_hard: int,
-        max_speed: float,
-        ox: float,
-        oy: float,
-    ) -> tuple[float, float, bool]:
+    def __call__(self, *args: Any) -> tuple[float, float, bool]:
+        """``solve_lists(nx, ny, b, num_hard, max_speed, ox, oy)``, timed and counted."""
         t0 = time.perf_counter()
-        out = self._solve(nx, ny, b, num_hard, max_speed, ox, oy)
+        out = self._solve(*args)
         self.seconds += time.perf_counter() - t0
         self.calls += 1
-        self.constraints += len(b)
+        self.constraints += len(args[2])  # b: one offset per constraint
         return out
 
 

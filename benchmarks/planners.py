@@ -22,6 +22,7 @@ import argparse
 import gc
 import statistics
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -144,6 +145,34 @@ def sweep(args: argparse.Namespace) -> dict[tuple[str, int], Cell]:
     return results
 
 
+Verdict = tuple[bool, str] | None
+"""Whether a target is met and the figures that say so; None where it was not measured."""
+
+
+def _ecbs_fast(c: Cell, limit: float) -> Verdict:
+    if not c.times:
+        return None
+    t = statistics.fmean(c.times)
+    return c.solved == c.tried and t <= 4 * 0.25, f"mean {t:.3f} s, {c.solved}/{c.tried} solved"
+
+
+def _ecbs_solved(c: Cell, limit: float) -> Verdict:
+    mx = max(c.times) if c.times else float("inf")
+    return c.solved == c.tried and mx <= 10.0, f"{c.solved}/{c.tried}, max {mx:.3f} s"
+
+
+def _cbs_solved(c: Cell, limit: float) -> Verdict:
+    return c.solved == c.tried, f"{c.solved}/{c.tried} within {limit:g} s"
+
+
+TARGETS: tuple[tuple[tuple[str, int], str, Callable[[Cell, float], Verdict]], ...] = (
+    (("ecbs:w=1.3", 100), "ECBS w=1.3, 100 agents: within 4x of C++ 0.25 s", _ecbs_fast),
+    (("ecbs:w=1.03", 50), "ECBS w=1.03, 50 agents: solved within 10 s", _ecbs_solved),
+    (("cbs", 30), "CBS solves 30 agents", _cbs_solved),
+)
+"""The issue's speed targets: the (solver, agents) cell, its name, its judge."""
+
+
 def targets(results: dict[tuple[str, int], Cell], limit: float) -> bool:
     """Print the issue's speed targets; True if all that were measured are met."""
     ok = True
@@ -155,35 +184,13 @@ def targets(results: dict[tuple[str, int], Cell], limit: float) -> bool:
         ok &= met is not False
         print(f"  {name:<46} {mark:<7} {detail}")
 
-    c = results.get(("ecbs:w=1.3", 100))
-    if c and c.times:
-        t = statistics.fmean(c.times)
-        met = c.solved == c.tried and t <= 4 * 0.25
-        line(
-            "ECBS w=1.3, 100 agents: within 4x of C++ 0.25 s",
-            met,
-            f"mean {t:.3f} s, {c.solved}/{c.tried} solved",
-        )
-    else:
-        line("ECBS w=1.3, 100 agents: within 4x of C++ 0.25 s", None, "not run")
-    c = results.get(("ecbs:w=1.03", 50))
-    if c and c.tried:
-        mx = max(c.times) if c.times else float("inf")
-        met = c.solved == c.tried and mx <= 10.0
-        line(
-            "ECBS w=1.03, 50 agents: solved within 10 s",
-            met,
-            f"{c.solved}/{c.tried}, max {mx:.3f} s",
-        )
-    else:
-        line("ECBS w=1.03, 50 agents: solved within 10 s", None, "not run")
-    c = results.get(("cbs", 30))
-    if c and c.tried:
-        line(
-            "CBS solves 30 agents", c.solved == c.tried, f"{c.solved}/{c.tried} within {limit:g} s"
-        )
-    else:
-        line("CBS solves 30 agents", None, "not run")
+    for key, name, judge in TARGETS:
+        c = results.get(key)
+        verdict = judge(c, limit) if c and c.tried else None
+        if verdict is None:
+            line(name, None, "not run")
+        else:
+            line(name, *verdict)
     for (spec, n), ref in CPP.items():
         c = results.get((spec, n))
         ours = (

@@ -7,6 +7,7 @@ import itertools
 
 import numpy as np
 
+from mapfbench.actions import path_actions
 from mapfbench.grid import Grid
 from mapfbench.problem import Problem
 from mapfbench.sim import Simulator
@@ -109,16 +110,11 @@ def random_problem(
 def execute(problem: Problem, paths: list[list[tuple[int, int]]]) -> tuple[bool, str]:
     """Step a plan through the real simulator: (no conflict and all arrived, message)."""
     sim = Simulator(problem)
-    moves = {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3, (0, 0): 4}
+    arrays = [np.asarray(p, dtype=np.int64) for p in paths]
     horizon = max((len(p) for p in paths), default=1) - 1
     for t in range(horizon):
-        acts = []
-        for p in paths:
-            if t + 1 < len(p):
-                acts.append(moves[(p[t + 1][0] - p[t][0], p[t + 1][1] - p[t][1])])
-            else:
-                acts.append(4)
-        sim.step(np.array(acts, dtype=np.int64))
+        # a jump becomes Idle here, and the check below reports the agent off its path
+        sim.step(np.array([path_actions(p, t) for p in arrays], dtype=np.int64))
         if sim.step_conflicts:
             return False, f"conflict at t={t}"
         for i, p in enumerate(paths):

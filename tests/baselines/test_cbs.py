@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -11,29 +9,11 @@ from hypothesis import strategies as st
 
 from baselines.cbs import CBS
 from mapfbench import solvers
-from mapfbench.grid import Grid
-from mapfbench.problem import Problem
 from mapfbench.runner import run_suite
 from mapfbench.scenario import load_suite
 from mapfbench.solvers import NoSolution
 from tests.baselines._oracle import execute, optimal_cost, random_problem
-
-
-def _grid(rows: list[str]) -> Grid:
-    return Grid(np.array([[ch == "@" for ch in row] for row in rows]))
-
-
-def _problem(rows, starts, goals, at_goal="stay", max_steps=40) -> Problem:
-    return Problem(_grid(rows), np.array(starts), np.array(goals), max_steps, at_goal=at_goal)
-
-
-def _cost(paths) -> int:
-    return sum(len(p) - 1 for p in paths)
-
-
-def _soon(seconds: float = 5.0) -> float:
-    return time.perf_counter() + seconds
-
+from tests.baselines.instances import problem_of, soon, sum_of_costs
 
 # -- against the brute-force joint search ------------------------------------------------
 
@@ -49,7 +29,7 @@ def test_cost_equals_the_brute_force_optimum_on_tiny_instances(at_goal):
             continue
         opt = optimal_cost(problem)
         try:
-            paths = CBS().plan(problem, _soon(2.0))
+            paths = CBS().plan(problem, soon(2.0))
         except NoSolution:
             assert opt is None, "CBS gave up on a solvable instance"
             decided += 1
@@ -60,7 +40,7 @@ def test_cost_equals_the_brute_force_optimum_on_tiny_instances(at_goal):
         assert opt is not None
         ok, msg = execute(problem, paths)
         assert ok, msg
-        assert _cost(paths) == opt
+        assert sum_of_costs(paths) == opt
         decided += 1
     assert decided >= 50 and undecided <= 3
 
@@ -80,12 +60,12 @@ def test_simulator_accepts_every_plan(seed, size, agents, at_goal, density):
         return
     solver = CBS()
     try:
-        paths = solver.plan(problem, _soon(2.0))
+        paths = solver.plan(problem, soon(2.0))
     except (NoSolution, TimeoutError):
         return
     ok, msg = execute(problem, paths)
     assert ok, msg
-    assert solver.stats()["cost"] == _cost(paths)
+    assert solver.stats()["cost"] == sum_of_costs(paths)
     for p, s, g in zip(paths, problem.starts.tolist(), problem.goals.tolist(), strict=True):
         assert list(p[0]) == s and list(p[-1]) == g
         if at_goal == "disappear":  # a path ends at the first arrival
@@ -99,57 +79,57 @@ POCKET = [".....", "@@.@@"]
 
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_swap_in_a_corridor_uses_the_side_pocket(at_goal):
-    problem = _problem(POCKET, [(0, 0), (0, 4)], [(0, 4), (0, 0)], at_goal=at_goal)
-    paths = CBS().plan(problem, _soon())
+    problem = problem_of(POCKET, [(0, 0), (0, 4)], [(0, 4), (0, 0)], at_goal=at_goal)
+    paths = CBS().plan(problem, soon())
     ok, msg = execute(problem, paths)
     assert ok, msg
     assert (1, 2) in [tuple(c) for p in paths for c in p]
-    assert _cost(paths) == optimal_cost(problem)
+    assert sum_of_costs(paths) == optimal_cost(problem)
 
 
 def test_goal_on_another_agents_only_path_waits_for_it_to_pass():
     # agent 0's goal (0, 2) is the only way along the corridor for agent 1 (stay mode)
-    problem = _problem(POCKET, [(1, 2), (0, 0)], [(0, 2), (0, 4)], at_goal="stay")
-    paths = CBS().plan(problem, _soon())
+    problem = problem_of(POCKET, [(1, 2), (0, 0)], [(0, 2), (0, 4)], at_goal="stay")
+    paths = CBS().plan(problem, soon())
     ok, msg = execute(problem, paths)
     assert ok, msg
     assert len(paths[1]) - 1 == 4  # agent 1 goes straight through
     assert len(paths[0]) - 1 == 3  # agent 0 enters behind it
-    assert _cost(paths) == optimal_cost(problem) == 7
+    assert sum_of_costs(paths) == optimal_cost(problem) == 7
 
 
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_two_by_one_swap_has_no_solution(at_goal):
-    problem = _problem([".."], [(0, 0), (0, 1)], [(0, 1), (0, 0)], at_goal=at_goal)
+    problem = problem_of([".."], [(0, 0), (0, 1)], [(0, 1), (0, 0)], at_goal=at_goal)
     with pytest.raises(NoSolution, match="no joint plan"):
-        CBS().plan(problem, _soon())
+        CBS().plan(problem, soon())
 
 
 def test_shared_goal_in_stay_mode_has_no_solution():
-    problem = _problem(["...."], [(0, 0), (0, 3)], [(0, 1), (0, 1)], at_goal="stay")
+    problem = problem_of(["...."], [(0, 0), (0, 3)], [(0, 1), (0, 1)], at_goal="stay")
     with pytest.raises(NoSolution, match="share the goal"):
-        CBS().plan(problem, _soon())
+        CBS().plan(problem, soon())
 
 
 def test_unsolvable_corridor_ends_at_the_deadline_instead_of_hanging():
     # three agents in a 1x30 corridor that two must cross: too big for the exhaustive
     # proof, so CBS must stop at its deadline
-    problem = _problem(["." * 30], [(0, 0), (0, 29), (0, 15)], [(0, 29), (0, 0), (0, 14)])
+    problem = problem_of(["." * 30], [(0, 0), (0, 29), (0, 15)], [(0, 29), (0, 0), (0, 14)])
     with pytest.raises(TimeoutError):
-        CBS().plan(problem, _soon(0.5))
+        CBS().plan(problem, soon(0.5))
 
 
 def test_walled_off_goal_has_no_solution():
-    problem = _problem(["..@."], [(0, 0)], [(0, 3)])
+    problem = problem_of(["..@."], [(0, 0)], [(0, 3)])
     with pytest.raises(NoSolution, match="cannot reach"):
-        CBS().plan(problem, _soon())
+        CBS().plan(problem, soon())
 
 
 def test_exhausting_the_tree_proves_no_plan_within_max_steps():
     # the pocket swap needs 6 steps for the later agent; 4 are not enough
-    problem = _problem(POCKET, [(0, 0), (0, 4)], [(0, 4), (0, 0)], max_steps=4)
+    problem = problem_of(POCKET, [(0, 0), (0, 4)], [(0, 4), (0, 0)], max_steps=4)
     with pytest.raises(NoSolution, match="max_steps=4"):
-        CBS().plan(problem, _soon())
+        CBS().plan(problem, soon())
 
 
 # -- variants, stats, registry --------------------------------------------------------------
@@ -168,16 +148,16 @@ def test_every_variant_finds_the_same_optimum():
             {"heuristic": "wdg"},
             {"bypass": False},
         ):
-            costs.add(_cost(CBS(**kw).plan(problem, _soon(10.0))))
+            costs.add(sum_of_costs(CBS(**kw).plan(problem, soon(10.0))))
         assert len(costs) == 1
 
 
 def test_stats_report_expansions_and_cost():
-    problem = _problem(POCKET, [(0, 0), (0, 4)], [(0, 4), (0, 0)])
+    problem = problem_of(POCKET, [(0, 0), (0, 4)], [(0, 4), (0, 0)])
     solver = CBS()
-    paths = solver.plan(problem, _soon())
+    paths = solver.plan(problem, soon())
     stats = solver.stats()
-    assert stats["cost"] == _cost(paths)
+    assert stats["cost"] == sum_of_costs(paths)
     assert stats["hl_expanded"] >= 1 and stats["ll_expanded"] > 0
     assert stats["hl_generated"] >= stats["hl_expanded"]
 

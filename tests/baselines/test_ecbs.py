@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -12,28 +10,10 @@ from hypothesis import strategies as st
 from baselines.cbs import CBS
 from baselines.ecbs import ECBS
 from mapfbench import solvers
-from mapfbench.grid import Grid
-from mapfbench.problem import Problem
 from mapfbench.scenario import build_problem, load_suite
 from mapfbench.solvers import NoSolution
 from tests.baselines._oracle import execute, optimal_cost, random_problem
-
-
-def _grid(rows: list[str]) -> Grid:
-    return Grid(np.array([[ch == "@" for ch in row] for row in rows]))
-
-
-def _problem(rows, starts, goals, at_goal="stay", max_steps=40) -> Problem:
-    return Problem(_grid(rows), np.array(starts), np.array(goals), max_steps, at_goal=at_goal)
-
-
-def _cost(paths) -> int:
-    return sum(len(p) - 1 for p in paths)
-
-
-def _soon(seconds: float = 5.0) -> float:
-    return time.perf_counter() + seconds
-
+from tests.baselines.instances import problem_of, soon, sum_of_costs
 
 VARIANTS = [
     {},
@@ -52,18 +32,18 @@ def test_cost_within_w_of_cbs_and_lower_bound_below_the_optimum(at_goal, w):
         problem = random_problem(rng, 8, 8, 8, at_goal, density=0.15, max_steps=40)
         assert problem is not None
         try:
-            opt = _cost(CBS().plan(problem, _soon(5.0)))
+            opt = sum_of_costs(CBS().plan(problem, soon(5.0)))
         except TimeoutError:
             continue
         solver = ECBS(w=w, **VARIANTS[k % len(VARIANTS)])
-        paths = solver.plan(problem, _soon(10.0))
+        paths = solver.plan(problem, soon(10.0))
         ok, msg = execute(problem, paths)
         assert ok, msg
         stats = solver.stats()
-        assert stats["cost"] == _cost(paths)
-        assert _cost(paths) <= w * opt + 1e-9
+        assert stats["cost"] == sum_of_costs(paths)
+        assert sum_of_costs(paths) <= w * opt + 1e-9
         assert stats["lb"] <= opt
-        assert _cost(paths) <= w * stats["lb"] + 1e-9
+        assert sum_of_costs(paths) <= w * stats["lb"] + 1e-9
         checked += 1
     assert checked >= 10
 
@@ -79,13 +59,13 @@ def test_bound_one_is_optimal_on_tiny_instances(at_goal):
         opt = optimal_cost(problem)
         solver = ECBS(w=1.0)
         try:
-            paths = solver.plan(problem, _soon(2.0))
+            paths = solver.plan(problem, soon(2.0))
         except NoSolution:
             assert opt is None
             continue
         except TimeoutError:
             continue
-        assert _cost(paths) == opt
+        assert sum_of_costs(paths) == opt
         assert solver.stats()["lb"] <= opt
         decided += 1
     assert decided >= 25
@@ -106,7 +86,7 @@ def test_simulator_accepts_every_plan(seed, size, agents, at_goal, w):
         return
     solver = ECBS(w=w)
     try:
-        paths = solver.plan(problem, _soon(2.0))
+        paths = solver.plan(problem, soon(2.0))
     except (NoSolution, TimeoutError):
         return
     ok, msg = execute(problem, paths)
@@ -121,33 +101,33 @@ POCKET = [".....", "@@.@@"]
 
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_swap_in_a_corridor_uses_the_side_pocket(at_goal):
-    problem = _problem(POCKET, [(0, 0), (0, 4)], [(0, 4), (0, 0)], at_goal=at_goal)
-    paths = ECBS(w=1.5).plan(problem, _soon())
+    problem = problem_of(POCKET, [(0, 0), (0, 4)], [(0, 4), (0, 0)], at_goal=at_goal)
+    paths = ECBS(w=1.5).plan(problem, soon())
     ok, msg = execute(problem, paths)
     assert ok, msg
-    assert _cost(paths) <= 1.5 * optimal_cost(problem)
+    assert sum_of_costs(paths) <= 1.5 * optimal_cost(problem)
 
 
 def test_goal_on_another_agents_only_path():
-    problem = _problem(POCKET, [(1, 2), (0, 0)], [(0, 2), (0, 4)], at_goal="stay")
-    paths = ECBS().plan(problem, _soon())
+    problem = problem_of(POCKET, [(1, 2), (0, 0)], [(0, 2), (0, 4)], at_goal="stay")
+    paths = ECBS().plan(problem, soon())
     ok, msg = execute(problem, paths)
     assert ok, msg
-    assert _cost(paths) <= 1.03 * 7
+    assert sum_of_costs(paths) <= 1.03 * 7
 
 
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_two_by_one_swap_has_no_solution(at_goal):
-    problem = _problem([".."], [(0, 0), (0, 1)], [(0, 1), (0, 0)], at_goal=at_goal)
+    problem = problem_of([".."], [(0, 0), (0, 1)], [(0, 1), (0, 0)], at_goal=at_goal)
     with pytest.raises(NoSolution):
-        ECBS().plan(problem, _soon())
+        ECBS().plan(problem, soon())
 
 
 def test_unsolvable_corridor_ends_at_the_deadline_and_keeps_its_lower_bound():
-    problem = _problem(["." * 30], [(0, 0), (0, 29), (0, 15)], [(0, 29), (0, 0), (0, 14)])
+    problem = problem_of(["." * 30], [(0, 0), (0, 29), (0, 15)], [(0, 29), (0, 0), (0, 14)])
     solver = ECBS()
     with pytest.raises(TimeoutError):
-        solver.plan(problem, _soon(0.5))
+        solver.plan(problem, soon(0.5))
     assert solver.stats()["lb"] >= 29 + 29 + 1
     assert "cost" not in solver.stats()
 
@@ -180,7 +160,7 @@ def test_symmetric_crossings_in_open_space_are_resolved(tmp_path):
     suite = load_suite(path)
     problem = build_problem(suite, suite.scenarios[0], 0)
     solver = ECBS(w=1.03)
-    paths = solver.plan(problem, _soon(60.0))
+    paths = solver.plan(problem, soon(60.0))
     ok, msg = execute(problem, paths)
     assert ok, msg
     stats = solver.stats()

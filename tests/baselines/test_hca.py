@@ -12,23 +12,10 @@ from hypothesis import strategies as st
 from baselines.hca import HCAStar, Reservations
 from baselines.spacetime import Env
 from mapfbench import solvers
-from mapfbench.grid import Grid
 from mapfbench.problem import Problem
 from mapfbench.solvers import NoSolution
 from tests.baselines._oracle import execute, random_problem
-
-
-def _grid(rows: list[str]) -> Grid:
-    return Grid(np.array([[ch == "@" for ch in row] for row in rows]))
-
-
-def _problem(rows, starts, goals, at_goal="stay", max_steps=40, seed=0) -> Problem:
-    grid = _grid(rows)
-    return Problem(grid, np.array(starts), np.array(goals), max_steps, at_goal=at_goal, seed=seed)
-
-
-def _soon(seconds: float = 5.0) -> float:
-    return time.perf_counter() + seconds
+from tests.baselines.instances import problem_of, soon
 
 
 def _crowd(seed: int, at_goal: str = "stay", n: int = 14) -> Problem:
@@ -47,14 +34,14 @@ def _crowd(seed: int, at_goal: str = "stay", n: int = 14) -> Problem:
 
 def test_fixed_seed_gives_the_same_plan():
     problem = _crowd(3)
-    a = HCAStar(seed=5).plan(problem, _soon())
-    b = HCAStar(seed=5).plan(problem, _soon())
+    a = HCAStar(seed=5).plan(problem, soon())
+    b = HCAStar(seed=5).plan(problem, soon())
     assert a == b
 
 
 def test_seeds_draw_different_priority_orders():
     problem = _crowd(4)
-    plans = {str(HCAStar(seed=s).plan(problem, _soon())) for s in range(6)}
+    plans = {str(HCAStar(seed=s).plan(problem, soon())) for s in range(6)}
     assert len(plans) > 1
 
 
@@ -73,7 +60,7 @@ def test_plans_are_conflict_free(seed, size, agents, at_goal, window):
         return
     solver = HCAStar(window=window, restarts=20)
     try:
-        paths = solver.plan(problem, _soon(2.0))
+        paths = solver.plan(problem, soon(2.0))
     except (NoSolution, TimeoutError):
         return
     ok, msg = execute(problem, paths)
@@ -85,7 +72,7 @@ def test_plans_are_conflict_free(seed, size, agents, at_goal, window):
 
 
 def test_resting_agent_reserves_its_goal_for_ever():
-    problem = _problem(["....."], [(0, 0)], [(0, 2)])
+    problem = problem_of(["....."], [(0, 0)], [(0, 2)])
     env = Env(problem)
     res = Reservations(env)
     res.reserve((0, 1, 2), rest=True)
@@ -104,9 +91,9 @@ def test_goal_on_another_agents_only_path_is_solved_by_reordering():
     # order comes first, HCA* ends with agent 1 passing before agent 0 settles
     rows = [".....", "@@.@@"]
     for seed in range(4):
-        problem = _problem(rows, [(1, 2), (0, 0)], [(0, 2), (0, 4)], seed=seed)
+        problem = problem_of(rows, [(1, 2), (0, 0)], [(0, 2), (0, 4)], seed=seed)
         solver = HCAStar(seed=seed)
-        paths = solver.plan(problem, _soon())
+        paths = solver.plan(problem, soon())
         ok, msg = execute(problem, paths)
         assert ok, msg
 
@@ -116,9 +103,9 @@ def test_pocket_swap_defeats_prioritized_planning(at_goal):
     # Solvable (CBS uses the pocket), but whichever agent goes first takes the straight
     # corridor and the other cannot reach the pocket in time: HCA* is incomplete, and
     # says so by running out of priority orders rather than by claiming no solution.
-    problem = _problem([".....", "@@.@@"], [(0, 0), (0, 4)], [(0, 4), (0, 0)], at_goal=at_goal)
+    problem = problem_of([".....", "@@.@@"], [(0, 0), (0, 4)], [(0, 4), (0, 0)], at_goal=at_goal)
     with pytest.raises(TimeoutError, match="incomplete"):
-        HCAStar(restarts=3).plan(problem, _soon())
+        HCAStar(restarts=3).plan(problem, soon())
 
 
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
@@ -126,25 +113,25 @@ def test_swap_with_room_to_dodge_succeeds(at_goal):
     # the pocket is one step from the second agent: it steps aside in time, if it is the
     # one planned second (a restart puts the failing agent first)
     rows = ["......", "@@.@@@"]
-    problem = _problem(rows, [(0, 0), (0, 3)], [(0, 5), (0, 0)], at_goal=at_goal)
+    problem = problem_of(rows, [(0, 0), (0, 3)], [(0, 5), (0, 0)], at_goal=at_goal)
     for seed in range(3):
-        paths = HCAStar(seed=seed).plan(problem, _soon())
+        paths = HCAStar(seed=seed).plan(problem, soon())
         ok, msg = execute(problem, paths)
         assert ok, msg
 
 
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_two_by_one_swap_has_no_solution(at_goal):
-    problem = _problem([".."], [(0, 0), (0, 1)], [(0, 1), (0, 0)], at_goal=at_goal)
+    problem = problem_of([".."], [(0, 0), (0, 1)], [(0, 1), (0, 0)], at_goal=at_goal)
     with pytest.raises(NoSolution):
-        HCAStar().plan(problem, _soon())
+        HCAStar().plan(problem, soon())
 
 
 def test_unsolvable_corridor_stops_after_its_restarts():
-    problem = _problem(["." * 30], [(0, 0), (0, 29), (0, 15)], [(0, 29), (0, 0), (0, 14)])
+    problem = problem_of(["." * 30], [(0, 0), (0, 29), (0, 15)], [(0, 29), (0, 0), (0, 14)])
     solver = HCAStar(restarts=5)
     with pytest.raises(TimeoutError, match="6 priority orders"):
-        solver.plan(problem, _soon())
+        solver.plan(problem, soon())
     assert solver.stats()["restarts"] == 6
 
 
@@ -155,7 +142,7 @@ def test_deadline_in_the_past_times_out():
 
 def test_windowed_plan_reaches_the_goals_on_an_open_map():
     problem = _crowd(2, n=10)
-    paths = HCAStar(window=8).plan(problem, _soon())
+    paths = HCAStar(window=8).plan(problem, soon())
     ok, msg = execute(problem, paths)
     assert ok, msg
 

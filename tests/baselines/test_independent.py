@@ -13,13 +13,9 @@ from mapfbench.grid import Grid
 from mapfbench.problem import Problem
 from mapfbench.sim import Simulator
 from mapfbench.solvers import NoSolution
+from tests.baselines.instances import grid_of
 
-
-def _grid(rows: list[str]) -> Grid:
-    return Grid(np.array([[ch == "@" for ch in row] for row in rows]))
-
-
-MAZE = _grid(
+MAZE = grid_of(
     [
         "..........",
         ".@@@.@@@@.",
@@ -93,7 +89,7 @@ def test_solver_rng_depends_on_problem_seed_and_solver_seed():
 
 
 def test_walled_off_goal_raises_no_solution_naming_the_agent():
-    grid = _grid(
+    grid = grid_of(
         [
             ".....",
             "...@@",

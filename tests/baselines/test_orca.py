@@ -17,16 +17,13 @@ from mapfbench.problem import Problem
 from mapfbench.runner import run_suite
 from mapfbench.scenario import load_suite
 from mapfbench.sim import Simulator
+from tests.baselines.instances import grid_of
 
 UP, DOWN, LEFT, RIGHT, IDLE = 0, 1, 2, 3, 4
 
 
 def _free(height: int, width: int) -> Grid:
     return Grid(np.zeros((height, width), dtype=bool))
-
-
-def _grid(rows: list[str]) -> Grid:
-    return Grid(np.array([[ch == "@" for ch in row] for row in rows]))
 
 
 def _problem(grid: Grid, starts, goals, *, seed: int = 0, max_steps: int = 60, **kw) -> Problem:
@@ -196,7 +193,7 @@ def test_alone_it_follows_a_shortest_path_and_never_hits_a_wall(seed):
 
 def test_two_opposite_shortest_next_cells_still_give_a_move():
     # Around the blocked centre: up and down are both on shortest paths to the goal.
-    problem = _problem(_grid(["...", ".@.", "..."]), [(1, 0)], [(1, 2)], max_steps=20)
+    problem = _problem(grid_of(["...", ".@.", "..."]), [(1, 0)], [(1, 2)], max_steps=20)
     policy = DiscreteORCA()
     policy.reset(problem)
     assert policy.act(_obs(problem, 0, [(1, 0)])).tolist()[0] in (UP, DOWN)
@@ -205,7 +202,7 @@ def test_two_opposite_shortest_next_cells_still_give_a_move():
 
 def test_a_velocity_into_a_wall_falls_back_to_the_next_best_free_move():
     policy = DiscreteORCA()
-    policy.reset(_problem(_grid(["...", ".@.", "..."]), [(0, 1)], [(2, 1)]))
+    policy.reset(_problem(grid_of(["...", ".@.", "..."]), [(0, 1)], [(2, 1)]))
     pos = np.array([[0, 1], [0, 0], [0, 1]])
     vel = np.array([[0.9, 0.2], [-0.9, -0.3], [0.01, 0.01]])
     # down is blocked: right (dot 0.2) wins; up and left are off the map: Idle; too slow.

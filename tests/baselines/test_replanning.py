@@ -12,12 +12,9 @@ from mapfbench.grid import Grid
 from mapfbench.observation import EMPTY, Observation
 from mapfbench.problem import Problem
 from mapfbench.sim import Simulator
+from tests.baselines.instances import grid_of
 
 UP, DOWN, LEFT, RIGHT, IDLE = 0, 1, 2, 3, 4
-
-
-def _grid(rows: list[str]) -> Grid:
-    return Grid(np.array([[ch == "@" for ch in row] for row in rows]))
 
 
 def _problem(grid: Grid, starts, goals, seed: int = 0, max_steps: int = 100, **kw) -> Problem:
@@ -48,7 +45,7 @@ def _obs(
 
 
 # A corridor (row 1) with a free lane above it (row 0): a detour of two extra steps.
-LANE = _grid(
+LANE = grid_of(
     [
         ".......",
         ".......",
@@ -159,7 +156,7 @@ def test_global_ignores_inactive_agents_and_idles_on_the_goal():
 
 
 def test_global_agent_with_a_walled_off_goal_waits():
-    grid = _grid(["...@."])
+    grid = grid_of(["...@."])
     problem = _problem(grid, [(0, 0)], [(0, 4)])
     policy = GlobalReplanning()
     policy.reset(problem)
@@ -334,13 +331,13 @@ def test_waits_behind_an_agent_parked_in_a_dead_end_corridor(name):
 
 
 # Two agents swapping ends of a corridor (row 1) with a passing lane above cols 2..4.
-PASSING_LANE = _grid(
+PASSING_LANE = grid_of(
     [
         "@@...@@",
         ".......",
     ]
 )
-DEAD_END_BAY = _grid(
+DEAD_END_BAY = grid_of(
     [
         "@@@.@@@",
         ".......",
@@ -369,7 +366,7 @@ def test_head_on_agents_at_a_dead_end_bay_finish_the_run(name, at_goal):
 
 
 # A vertical aisle two cells wide (columns 1 and 2), as in the paper's regular maps.
-AISLE = _grid(["@..@"] * 10)
+AISLE = grid_of(["@..@"] * 10)
 
 
 @pytest.mark.parametrize("name", ["global", "local", "local-fov5"])

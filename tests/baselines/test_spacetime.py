@@ -28,20 +28,16 @@ from baselines.spacetime import (
     check_problem,
     exhaustive_unsolvable,
     plan_path,
-    without_gc,
 )
+from baselines.treesearch import without_gc
 from mapfbench.grid import Grid
 from mapfbench.problem import Problem
 from mapfbench.solvers import NoSolution
-
-
-def _grid(rows: list[str]) -> Grid:
-    return Grid(np.array([[ch == "@" for ch in row] for row in rows]))
+from tests.baselines.instances import grid_of, problem_of
 
 
 def _env(rows, starts, goals, at_goal="stay", max_steps=60) -> Env:
-    grid = _grid(rows)
-    return Env(Problem(grid, np.array(starts), np.array(goals), max_steps, at_goal=at_goal))
+    return Env(problem_of(rows, starts, goals, at_goal=at_goal, max_steps=max_steps))
 
 
 def _cells(env: Env, path) -> list[tuple[int, int]]:
@@ -258,6 +254,34 @@ def test_conflict_table_sync_restores_the_same_index():
     assert (cat.V, cat.E, cat.rest) == before
 
 
+def test_conflict_table_index_is_the_paths_masks_and_empties_on_removal():
+    env = _env(OPEN, [(0, 0), (3, 5), (1, 1)], [(3, 5), (0, 0), (1, 2)])
+    rng = np.random.default_rng(7)
+    paths = []
+    for agent in range(env.n):  # random walks with waits, so moves and waits mix
+        cells = [env.starts[agent]]
+        for _ in range(int(rng.integers(1, 12))):
+            cells.append(int(rng.choice(env.moves[cells[-1]])))
+        paths.append(tuple(cells))
+    cat = ConflictTable(env)
+    for agent, path in enumerate(paths):
+        cat.add(agent, path)
+    N = env.cells
+    V: dict[int, int] = {}
+    E: dict[int, int] = {}
+    for agent, path in enumerate(paths):
+        for t, c in enumerate(path):
+            V[t * N + c] = V.get(t * N + c, 0) | 1 << agent
+            if t and path[t - 1] != c:
+                k = (t * N + path[t - 1]) * N + c
+                E[k] = E.get(k, 0) | 1 << agent
+    assert cat.V == V and cat.E == E
+    assert cat.max_t == max(len(p) for p in paths) - 1
+    for agent in (1, 0, 2):
+        cat.remove(agent)
+    assert not cat.V and not cat.E and not cat.rest and cat.max_t == -1
+
+
 def test_target_conflict_of_an_agent_crossing_a_resting_goal():
     env = _env(["....."], [(0, 1), (0, 0)], [(0, 2), (0, 4)])
     cat = ConflictTable(env)
@@ -342,26 +366,26 @@ def test_vertex_covers_match_brute_force():
 
 def test_two_by_one_swap_is_proved_unsolvable_in_both_modes():
     for at_goal in ("stay", "disappear"):
-        p = Problem(_grid([".."]), [(0, 0), (0, 1)], [(0, 1), (0, 0)], 10, at_goal=at_goal)
+        p = Problem(grid_of([".."]), [(0, 0), (0, 1)], [(0, 1), (0, 0)], 10, at_goal=at_goal)
         assert exhaustive_unsolvable(p)
         with pytest.raises(NoSolution, match="no joint plan"):
             check_problem(p)
 
 
 def test_exhaustive_check_accepts_a_solvable_pocket_swap():
-    p = Problem(_grid(["...", "@.@"]), [(0, 0), (0, 2)], [(0, 2), (0, 0)], 20)
+    p = Problem(grid_of(["...", "@.@"]), [(0, 0), (0, 2)], [(0, 2), (0, 0)], 20)
     assert not exhaustive_unsolvable(p)
     check_problem(p)
 
 
 def test_check_problem_rejects_shared_goals_when_agents_stay_and_walled_goals():
-    p = Problem(_grid(["...."]), [(0, 0), (0, 3)], [(0, 1), (0, 1)], 10, at_goal="stay")
+    p = Problem(grid_of(["...."]), [(0, 0), (0, 3)], [(0, 1), (0, 1)], 10, at_goal="stay")
     with pytest.raises(NoSolution, match="share the goal"):
         check_problem(p)
-    q = Problem(_grid([".@."]), [(0, 0)], [(0, 2)], 10)
+    q = Problem(grid_of([".@."]), [(0, 0)], [(0, 2)], 10)
     with pytest.raises(NoSolution, match="cannot reach"):
         check_problem(q)
-    r = Problem(_grid(["...."]), [(0, 0), (0, 0)], [(0, 1), (0, 2)], 10)
+    r = Problem(grid_of(["...."]), [(0, 0), (0, 0)], [(0, 1), (0, 2)], 10)
     with pytest.raises(ValueError, match="share the start"):
         check_problem(r)
 
@@ -378,3 +402,13 @@ def test_without_gc_restores_the_collector_and_reraises_cleanly():
         without_gc(boom)
     assert gc.isenabled()
     assert without_gc(lambda: 3) == 3
+
+
+def test_the_low_level_pieces_stay_importable_from_spacetime():
+    import baselines.spacetime as spacetime
+    from baselines import conflicts, constraints, env
+
+    for module in (conflicts, constraints, env):
+        for name in module.__all__:
+            assert getattr(spacetime, name) is getattr(module, name), name
+            assert name in spacetime.__all__, name
