@@ -1,4 +1,4 @@
-"""MovingAI ``.map`` and ``.scen`` files (DESIGN §3): read, write and check against a map."""
+"""MovingAI ``.map`` and ``.scen`` files (``docs/formats.md``): read, write, check against a map."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import numpy as np
 
 from mapfbench.errors import FormatError
 from mapfbench.grid import Grid, Position
+from mapfbench.search import four_connected_lengths
 
 __all__ = [
     "BLOCKED_CHARS",
@@ -19,7 +20,6 @@ __all__ = [
     "check_scen_against_map",
     "format_map",
     "format_scen",
-    "four_connected_lengths",
     "parse_map",
     "parse_scen",
     "read_map",
@@ -166,8 +166,8 @@ class ScenEntry:
 
     ``optimal_length`` is whatever the file says. In MovingAI's own files it is the
     8-connected (octile) length, so it must never be used as the shortest length L of the
-    4-connected world; use :func:`four_connected_lengths`. Files that mapfbench writes hold
-    the 4-connected length.
+    4-connected world; use :func:`mapfbench.search.four_connected_lengths`. Files that
+    mapfbench writes hold the 4-connected length.
     """
 
     bucket: int
@@ -284,28 +284,6 @@ def format_scen(entries: Sequence[ScenEntry]) -> str:
     return "\n".join(out) + "\n"
 
 
-def four_connected_lengths(grid: Grid, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """4-connected shortest-path length of each start-goal pair, int64 (-1 if unreachable).
-
-    Parameters
-    ----------
-    grid : Grid
-    starts, goals : array_like of int, shape (n, 2)
-        Free cells as ``(row, col)``.
-    """
-    s = np.asarray(starts, dtype=np.int64).reshape(-1, 2)
-    g = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
-    if s.shape != g.shape:
-        raise ValueError(f"{len(s)} starts but {len(g)} goals")
-    out = np.empty(len(s), dtype=np.int64)
-    chunk = 256  # bounds memory: one (H, W) int64 map per goal in flight
-    for lo in range(0, len(s), chunk):
-        dist = grid.distance_maps(g[lo : lo + chunk])
-        idx = np.arange(len(dist))
-        out[lo : lo + chunk] = dist[idx, s[lo : lo + chunk, 0], s[lo : lo + chunk, 1]]
-    return out
-
-
 def scen_entries(
     map_name: str,
     grid: Grid,
@@ -371,8 +349,8 @@ def write_scen(
     """Write start-goal pairs as a MovingAI ``.scen`` file.
 
     Unlike MovingAI's own files, the ``optimal_length`` column holds the **4-connected**
-    shortest length (the L of DESIGN §5), computed here on ``grid``; MovingAI's column is
-    8-connected (octile) and is never used as L. See :func:`scen_entries` for the
+    shortest length (the L of ``docs/semantics.md``), computed here on ``grid``; MovingAI's
+    column is 8-connected (octile) and is never used as L. See :func:`scen_entries` for the
     parameters.
 
     Returns

@@ -1,4 +1,4 @@
-"""Per-agent and per-run metrics of DESIGN §5 (paper section "Performance Metrics")."""
+"""Per-agent and per-run metrics of a finished run (paper section "Performance Metrics")."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from mapfbench.actions import ACTION_LETTERS, IDLE, MOVES
-from mapfbench.formats import four_connected_lengths
+from mapfbench.actions import ACTION_LETTERS, MOVES
+from mapfbench.outcome import Outcome, trim_idle
 from mapfbench.problem import Problem
+from mapfbench.search import four_connected_lengths
 
 __all__ = [
     "agent_metrics",
@@ -66,26 +67,36 @@ def replay_actions(start: tuple[int, int], actions: np.ndarray) -> np.ndarray:
     return np.vstack([np.asarray(start)[None, :], np.asarray(start) + np.cumsum(steps, axis=0)])
 
 
+def _per_agent(
+    problem: Problem, outcome: Outcome, shortest: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Manhattan distance, shortest length L, moving cost and detour of each agent.
+
+    The ratios are NaN for agents that did not reach their goal and where the
+    denominator is 0.
+    """
+    if shortest is None:
+        shortest = four_connected_lengths(problem.grid, problem.starts, problem.goals)
+    manhattan = np.asarray(problem.manhattan(), dtype=np.int64)
+    lengths = np.asarray(shortest, dtype=np.int64)
+    steps = outcome.arrival_step
+    with np.errstate(divide="ignore", invalid="ignore"):
+        moving_cost = np.where(outcome.reached & (manhattan > 0), steps / manhattan, math.nan)
+        detour = (steps - lengths) / lengths * 100.0
+    detour = np.where(outcome.reached & (lengths > 0), detour, math.nan)
+    return manhattan, lengths, moving_cost, detour
+
+
 def agent_metrics(
-    problem: Problem,
-    reached: np.ndarray,
-    arrival_step: np.ndarray,
-    collisions: np.ndarray,
-    actions: np.ndarray,
-    failed: np.ndarray | None = None,
-    shortest: np.ndarray | None = None,
+    problem: Problem, outcome: Outcome, shortest: np.ndarray | None = None
 ) -> list[dict[str, Any]]:
-    """One record per agent (DESIGN §5).
+    """One record per agent (``docs/semantics.md``, "Metrics").
 
     Parameters
     ----------
     problem : Problem
-    reached, arrival_step, collisions : numpy.ndarray, shape (n,)
-        Final simulator state.
-    actions : numpy.ndarray, shape (n, T)
-        Executed actions per step; each agent's string is trimmed at its arrival (or at the
-        last step it moved, for agents that never arrived).
-    failed : numpy.ndarray of bool, optional
+    outcome : Outcome
+        What the simulator measured (:meth:`mapfbench.sim.Simulator.outcome`).
     shortest : numpy.ndarray, optional
         4-connected shortest path lengths L on the static map; computed when omitted.
 
@@ -95,24 +106,15 @@ def agent_metrics(
         ``steps`` N_s is the arrival step (time steps until arrival, waits included);
         ``moving_cost`` = N_s / Manhattan(start, goal) and ``detour_pct`` = (N_s - L) / L x 100
         for agents that reached their goal, NaN otherwise (and NaN where the denominator is 0).
+        ``actions`` (executed) and ``intended`` are run-length encoded up to the agent's last
+        move (:func:`~mapfbench.outcome.trim_idle`); in ``disappear`` mode an agent's last
+        move is its arrival, so its string ends there.
     """
-    n = problem.num_agents
-    if shortest is None:
-        shortest = four_connected_lengths(problem.grid, problem.starts, problem.goals)
-    manhattan = problem.manhattan()
-    failed = np.zeros(n, dtype=bool) if failed is None else failed
+    manhattan, lengths, moving_cost, detour = _per_agent(problem, outcome, shortest)
     rows = []
-    for i in range(n):
-        ok = bool(reached[i])
-        steps = int(arrival_step[i]) if ok else None
-        acts = actions[i]
-        if ok and problem.at_goal == "disappear":
-            acts = acts[: int(arrival_step[i])]
-        else:
-            moved = np.nonzero(acts != IDLE)[0]
-            acts = acts[: int(moved[-1]) + 1] if len(moved) else acts[:0]
-        m = int(manhattan[i])
-        L = int(shortest[i])
+    for i in range(outcome.num_agents):
+        ok = bool(outcome.reached[i])
+        steps = int(outcome.arrival_step[i]) if ok else None
         rows.append(
             {
                 "agent": i,
@@ -121,40 +123,46 @@ def agent_metrics(
                 "goal_row": int(problem.goals[i, 0]),
                 "goal_col": int(problem.goals[i, 1]),
                 "reached": ok,
-                "failed": bool(failed[i]),
+                "failed": bool(outcome.failed[i]),
                 "arrival_step": steps,
                 "steps": steps,
-                "manhattan": m,
-                "shortest_length": L,
-                "moving_cost": steps / m if steps is not None and m > 0 else math.nan,
-                "detour_pct": (steps - L) / L * 100.0 if steps is not None and L > 0 else math.nan,
-                "collisions": int(collisions[i]),
-                "actions": encode_actions(acts),
+                "manhattan": int(manhattan[i]),
+                "shortest_length": int(lengths[i]),
+                "moving_cost": float(moving_cost[i]),
+                "detour_pct": float(detour[i]),
+                "collisions": int(outcome.collisions[i]),
+                "actions": encode_actions(trim_idle(outcome.executed[i])),
+                # replaying the intended actions reproduces the run (mapfbench.replay)
+                "intended": encode_actions(trim_idle(outcome.intended[i])),
             }
         )
     return rows
 
 
-def run_metrics(problem: Problem, agents: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per-run aggregates (DESIGN §5).
+def run_metrics(
+    problem: Problem, outcome: Outcome, shortest: np.ndarray | None = None
+) -> dict[str, Any]:
+    """Per-run aggregates (``docs/semantics.md``, "Metrics").
 
     ``success``: every agent reached its goal within ``max_steps``. ``flowtime``: sum of arrival
     steps, a failed agent charged ``max_steps`` (as the paper does). ``makespan``: the largest
     arrival step (``max_steps`` if any failed). Means over agents that reached their goal.
+    ``shortest`` is as for :func:`agent_metrics`.
     """
-    n = len(agents)
-    reached = [a for a in agents if a["reached"]]
-    cap = problem.max_steps
-    arrivals = [a["arrival_step"] if a["reached"] else cap for a in agents]
-    mc = [a["moving_cost"] for a in reached if not math.isnan(a["moving_cost"])]
-    dp = [a["detour_pct"] for a in reached if not math.isnan(a["detour_pct"])]
+    _, _, moving_cost, detour = _per_agent(problem, outcome, shortest)
+    n = outcome.num_agents
+    reached = outcome.reached
+    count = int(np.count_nonzero(reached))
+    arrivals = np.where(reached, outcome.arrival_step, problem.max_steps)
+    mc = moving_cost[~np.isnan(moving_cost)]
+    dp = detour[~np.isnan(detour)]
     return {
-        "success": n > 0 and len(reached) == n,
-        "reached_count": len(reached),
-        "reached_frac": len(reached) / n if n else math.nan,
-        "flowtime": int(sum(arrivals)),
-        "makespan": int(max(arrivals)) if arrivals else 0,
-        "moving_cost_mean": float(np.mean(mc)) if mc else math.nan,
-        "detour_pct_mean": float(np.mean(dp)) if dp else math.nan,
-        "collisions": int(sum(a["collisions"] for a in agents)),
+        "success": n > 0 and count == n,
+        "reached_count": count,
+        "reached_frac": count / n if n else math.nan,
+        "flowtime": int(arrivals.sum()),
+        "makespan": int(arrivals.max()) if n else 0,
+        "moving_cost_mean": float(np.mean(mc)) if len(mc) else math.nan,
+        "detour_pct_mean": float(np.mean(dp)) if len(dp) else math.nan,
+        "collisions": int(outcome.collisions.sum()),
     }

@@ -8,7 +8,7 @@ from collections.abc import Callable, Generator
 from typing import Any
 
 from mapfbench.errors import MapfbenchError
-from mapfbench.runner import GRACE_S, Job, JobResult, failure_result, run_job
+from mapfbench.job import GRACE_S, Job, JobResult, failure_result, run_job
 
 __all__ = ["DEFAULT_RETRIES", "RAY_ENV", "START_SLACK_S", "BackendError", "execute_ray"]
 
@@ -71,7 +71,7 @@ def execute_ray(
     start_slack : float
         Seconds allowed for a submitted job to start (:data:`START_SLACK_S`).
     task : callable
-        What a worker runs for one job (:func:`mapfbench.runner.run_job`; tests substitute it).
+        What a worker runs for one job (:func:`mapfbench.job.run_job`; tests substitute it).
 
     Raises
     ------

@@ -1,4 +1,4 @@
-"""Single-agent A* on the grid, with seeded random tie-breaking among shortest paths."""
+"""Single-agent shortest paths on the grid: A*, random shortest paths, shortest lengths."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 from mapfbench.errors import NoPathError
 from mapfbench.grid import Grid, Position
 
-__all__ = ["astar", "path_cells", "random_shortest_path"]
+__all__ = ["astar", "four_connected_lengths", "path_cells", "random_shortest_path"]
 
 
 def astar(
@@ -67,19 +67,7 @@ def astar(
     if s == g_cell:
         return [tuple(start)]  # type: ignore[list-item]
 
-    extra: np.ndarray | None = None
-    if blocked is not None:
-        if isinstance(blocked, np.ndarray) and blocked.dtype == bool:
-            extra = blocked.ravel()
-        else:
-            extra = np.zeros(grid.size, dtype=bool)
-            ids = np.fromiter(blocked, dtype=np.int64)
-            extra[ids] = True
-        if extra[g_cell]:
-            raise NoPathError(f"goal {tuple(goal)} is occupied")
-        extra = extra.copy()
-        extra[s] = False
-    blocked_list = extra.tolist() if extra is not None else None
+    blocked_list = None if blocked is None else _blocked_cells(grid, blocked, s, goal)
 
     if heuristic is not None:
         hflat = heuristic.ravel().tolist()
@@ -145,10 +133,38 @@ def astar(
             heappush(open_heap, ((gu + hv) << f_shift) | ((g_max - gu) << g_shift) | tie | v)
     if not found:
         raise NoPathError(f"no path from {tuple(start)} to {tuple(goal)}")
+    return _walk_back(parent, g_cell, w)
+
+
+def _blocked_cells(
+    grid: Grid, blocked: Collection[int] | np.ndarray, start_cell: int, goal: Position
+) -> list[bool]:
+    """A* ``blocked`` as one flag per cell id; the start is never blocked.
+
+    Raises
+    ------
+    NoPathError
+        If the goal is blocked.
+    """
+    if isinstance(blocked, np.ndarray) and blocked.dtype == bool:
+        extra = blocked.ravel()
+    else:
+        extra = np.zeros(grid.size, dtype=bool)
+        extra[np.fromiter(blocked, dtype=np.int64)] = True
+    if extra[grid.cell(goal)]:
+        raise NoPathError(f"goal {tuple(goal)} is occupied")
+    extra = extra.copy()
+    extra[start_cell] = False
+    flags: list[bool] = extra.tolist()
+    return flags
+
+
+def _walk_back(parent: list[int], end: int, width: int) -> list[Position]:
+    """The path of cells from the search's root to ``end``, following ``parent`` links."""
     path = []
-    u = g_cell
+    u = end
     while u != -1:
-        path.append(divmod(u, w))
+        path.append(divmod(u, width))
         u = parent[u]
     path.reverse()
     return [(int(r), int(c)) for r, c in path]
@@ -194,3 +210,34 @@ def path_cells(grid: Grid, path: list[Position]) -> np.ndarray:
     """Cell ids of a path, as an int64 array."""
     arr = np.asarray(path, dtype=np.int64).reshape(-1, 2)
     return arr[:, 0] * grid.width + arr[:, 1]
+
+
+def four_connected_lengths(grid: Grid, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """4-connected shortest-path length of each start-goal pair, int64 (-1 if unreachable).
+
+    The length L of the detour metric (``docs/semantics.md``), on the static map.
+
+    Parameters
+    ----------
+    grid : Grid
+    starts, goals : array_like of int, shape (n, 2)
+        Free cells as ``(row, col)``.
+
+    Examples
+    --------
+    >>> blocked = np.zeros((2, 3), dtype=bool)
+    >>> blocked[0, 1] = True
+    >>> four_connected_lengths(Grid(blocked), [(0, 0), (1, 1)], [(0, 2), (1, 1)]).tolist()
+    [4, 0]
+    """
+    s = np.asarray(starts, dtype=np.int64).reshape(-1, 2)
+    g = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
+    if s.shape != g.shape:
+        raise ValueError(f"{len(s)} starts but {len(g)} goals")
+    out = np.empty(len(s), dtype=np.int64)
+    chunk = 256  # bounds memory: one (H, W) int64 map per goal in flight
+    for lo in range(0, len(s), chunk):
+        dist = grid.distance_maps(g[lo : lo + chunk])
+        idx = np.arange(len(dist))
+        out[lo : lo + chunk] = dist[idx, s[lo : lo + chunk, 0], s[lo : lo + chunk, 1]]
+    return out

@@ -6,9 +6,11 @@ from collections import OrderedDict
 
 import numpy as np
 
+from mapfbench.actions import IDLE
 from mapfbench.dynamic import DynamicObstacles
-from mapfbench.grid import IDLE, Grid
+from mapfbench.grid import Grid
 from mapfbench.observation import EMPTY, Observability, Observation
+from mapfbench.outcome import Outcome
 from mapfbench.problem import Problem
 
 __all__ = ["DYNAMIC_STEP_STREAM", "DYNAMIC_STREAM", "Simulator"]
@@ -40,7 +42,7 @@ def _generate_cached(problem: Problem, avoid: np.ndarray) -> DynamicObstacles:
 
 
 class Simulator:
-    """Runs one :class:`Problem` step by step under the rules of DESIGN §2.
+    """Runs one :class:`Problem` step by step under the rules of ``docs/semantics.md``.
 
     All entities in the world (agents, then dynamic obstacles) move synchronously. A move
     off the map or into a static obstacle does not happen (the agent's collision count
@@ -152,7 +154,9 @@ class Simulator:
             self._in_world[on_goal] = False
             self._occ[starts[on_goal]] = EMPTY
 
+        # Per step, the executed and the intended (given, Idle when not active) actions.
         self._actions = np.full((n, max(problem.max_steps, 1)), IDLE, dtype=np.int8)
+        self._intended = self._actions.copy()
         self._step_rng = problem.rng(DYNAMIC_STEP_STREAM)
         self._u = np.empty(m, dtype=np.float64)
         self._record = record_dynamic
@@ -274,6 +278,26 @@ class Simulator:
         """
         return self._actions[:, : self.t].copy()
 
+    def intended_actions(self) -> np.ndarray:
+        """Action given to each agent per step, Idle while it was not active, (n, t) int8.
+
+        Replaying these through a simulator of the same problem reproduces the run.
+        """
+        return self._intended[:, : self.t].copy()
+
+    def outcome(self) -> Outcome:
+        """What the run measured so far, as one record (see :class:`~mapfbench.outcome.Outcome`)."""
+        return Outcome(
+            steps=self.t,
+            reached=self.reached(),
+            arrival_step=self._arrival,
+            collisions=self._collisions,
+            failed=self._failed,
+            executed=self._actions[:, : self.t],
+            intended=self._intended[:, : self.t],
+            dynamic=self.dynamic_trajectory(),
+        )
+
     def dynamic_trajectory(self) -> np.ndarray | None:
         """Cells of the obstacles at steps 0..t, shape (t+1, m, 2), when recorded."""
         if not self._record:
@@ -389,10 +413,12 @@ class Simulator:
             self._collisions += hit
         t = self.t + 1
         self.t = t
-        if t > self._actions.shape[1]:  # stepping past max_steps: grow the log
+        if t > self._actions.shape[1]:  # stepping past max_steps: grow the logs
             more = np.full_like(self._actions, IDLE)
             self._actions = np.concatenate([self._actions, more], axis=1)
+            self._intended = np.concatenate([self._intended, more], axis=1)
         self._actions[:, t - 1] = np.where(moved, act, IDLE)
+        self._intended[:, t - 1] = act
 
         on_goal = cur[:n] == self._goal_cells
         if self._disappear:

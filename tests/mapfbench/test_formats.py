@@ -1,4 +1,4 @@
-"""Tests of the MovingAI .map and .scen readers, writers and checks (DESIGN §3)."""
+"""Tests of the MovingAI .map and .scen readers, writers and checks (docs/formats.md)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,6 @@ from mapfbench.formats import (
     check_scen_against_map,
     format_map,
     format_scen,
-    four_connected_lengths,
     parse_map,
     parse_scen,
     read_map,
@@ -24,6 +23,7 @@ from mapfbench.formats import (
     write_scen,
 )
 from mapfbench.grid import Grid
+from mapfbench.search import four_connected_lengths
 
 SMALL_MAP = """type octile
 height 3

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from mapfbench.errors import NoPathError
 from mapfbench.grid import Grid, Position
-from mapfbench.search import astar, path_cells, random_shortest_path
+from mapfbench.search import astar, four_connected_lengths, path_cells, random_shortest_path
 
 
 def _assert_valid_path(
@@ -173,3 +173,32 @@ def test_path_cells_gives_row_major_ids() -> None:
     ids = path_cells(grid, [(0, 0), (1, 0), (1, 1)])
     assert ids.dtype == np.int64
     assert ids.tolist() == [0, 4, 5]
+
+
+def test_four_connected_lengths_equal_astar_and_mark_unreachable_pairs() -> None:
+    # a wall with one gap at the bottom, and a walled-off cell at (0, 5)
+    blocked = np.zeros((4, 6), dtype=bool)
+    blocked[:3, 2] = True
+    blocked[0, 4] = blocked[1, 5] = True
+    grid = Grid(blocked)
+    starts = [(0, 0), (3, 5), (0, 5), (2, 3)]
+    goals = [(0, 3), (0, 0), (0, 0), (2, 3)]
+    lengths = four_connected_lengths(grid, starts, goals)
+    assert lengths.dtype == np.int64
+    assert lengths.tolist() == [len(astar(grid, (0, 0), (0, 3))) - 1, 8, -1, 0]
+    assert lengths[0] == 9  # down to the gap at (3, 2), then up to (0, 3)
+
+
+def test_four_connected_lengths_beyond_one_chunk_match_pair_by_pair() -> None:
+    rng = np.random.default_rng(7)
+    grid = Grid(rng.random((12, 12)) < 0.2)
+    free = np.argwhere(~grid.blocked)
+    pick = rng.integers(len(free), size=(600, 2))  # more pairs than one chunk of 256
+    starts, goals = free[pick[:, 0]], free[pick[:, 1]]
+    want = [grid.shortest_length(tuple(s), tuple(g)) for s, g in zip(starts, goals, strict=True)]
+    assert four_connected_lengths(grid, starts, goals).tolist() == want
+
+
+def test_four_connected_lengths_need_as_many_starts_as_goals() -> None:
+    with pytest.raises(ValueError, match="2 starts but 1 goals"):
+        four_connected_lengths(Grid(np.zeros((2, 2), dtype=bool)), [(0, 0), (1, 1)], [(0, 1)])

@@ -308,6 +308,68 @@ def test_inactive_agents_actions_are_ignored() -> None:
     assert sim.executed_actions()[0].tolist() == [R, I]
 
 
+def test_intended_actions_are_those_given_idle_once_an_agent_left() -> None:
+    sim = make(["...."], [(0, 0), (0, 3)], goals=[(0, 1), (0, 0)], at_goal="disappear")
+    sim.step(np.array([R, R]))  # agent 1 runs off the map: executed Idle, intended Right
+    sim.step(np.array([99, L]))  # agent 0 left the world: its garbage reads Idle
+    sim.step(np.array([L, L]))
+    assert sim.intended_actions().dtype == np.int8
+    assert sim.intended_actions().tolist() == [[R, I, I], [R, L, L]]
+    assert sim.executed_actions().tolist() == [[R, I, I], [I, L, L]]
+
+
+def test_intended_actions_grow_past_max_steps_with_the_executed_ones() -> None:
+    sim = make(["...."], [(0, 0)], goals=[(0, 3)], max_steps=2)
+    for a in (R, L, R, R, U):
+        sim.step(np.array([a]))
+    assert sim.intended_actions().tolist() == [[R, L, R, R, U]]
+    assert sim.executed_actions().tolist() == [[R, L, R, R, I]]
+
+
+def test_outcome_is_the_final_state_as_one_record() -> None:
+    sim = make(
+        ["...", "..."], [(0, 0), (1, 0)], goals=[(0, 2), (1, 1)], collision="fail", max_steps=9
+    )
+    sim.step(np.array([R, U]))  # agent 1 runs into agent 0's start while 0 leaves: allowed
+    sim.step(np.array([R, U]))  # agent 1 off the map: fails
+    out = sim.outcome()
+    assert out.steps == sim.t == 2
+    assert out.reached.tolist() == sim.reached().tolist() == [True, False]
+    assert out.arrival_step.tolist() == sim.arrival_step.tolist() == [2, -1]
+    assert out.collisions.tolist() == [0, 1]
+    assert out.failed.tolist() == [False, True]
+    assert out.executed.tolist() == sim.executed_actions().tolist() == [[R, R], [U, I]]
+    assert out.intended.tolist() == sim.intended_actions().tolist() == [[R, R], [U, U]]
+    assert out.dynamic is None  # not recorded
+    sim.step(np.array([I, I]))  # the record is a copy: later steps leave it as it was
+    assert out.steps == 2 and out.executed.shape == (2, 2)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**16))
+def test_replaying_the_intended_actions_reproduces_the_run(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    grid = Grid(rng.random((7, 7)) < 0.15)
+    free = grid.free_cells()
+    cells = free[rng.choice(len(free), size=6, replace=False)]
+    problem = Problem(
+        grid, cells[:3], cells[3:], 15, at_goal="disappear", dynamic_count=3, seed=seed
+    )
+    first = Simulator(problem, record_dynamic=True)
+    while not first.done:
+        first.step(rng.integers(0, 5, size=3))
+    want = first.outcome()
+    again = Simulator(problem, record_dynamic=True)
+    for t in range(want.steps):
+        again.step(want.intended[:, t])
+    got = again.outcome()
+    assert got.executed.tolist() == want.executed.tolist()
+    assert got.arrival_step.tolist() == want.arrival_step.tolist()
+    assert got.collisions.tolist() == want.collisions.tolist()
+    assert want.dynamic is not None and got.dynamic is not None
+    assert got.dynamic.tolist() == want.dynamic.tolist()
+
+
 @pytest.mark.parametrize(
     "actions",
     [np.array([5, 4]), np.array([-1, 4]), np.array([4]), np.array([4, 4, 4]), np.array([1.5, 4.0])],
@@ -491,7 +553,7 @@ def test_local_observation_windows() -> None:
 def reference_resolve(
     grid: Grid, cur: list[int], desired: list[int]
 ) -> tuple[list[int], list[bool]]:
-    """The rules of DESIGN §2 written plainly, independent of the simulator's vectorization.
+    """The rules of docs/semantics.md written plainly, independent of the simulator's vectorization.
 
     ``desired`` holds each entity's wanted cell (-1 for a move off the map or into a
     wall). Returns the new cells and, per entity, whether a move it wanted did not happen.

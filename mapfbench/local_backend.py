@@ -1,0 +1,124 @@
+"""Run jobs in worker processes on this machine, with time limits: the local backend."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Generator
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+from mapfbench.job import GRACE_S, Job, JobResult, failure_result, run_job
+
+__all__ = ["execute"]
+
+
+def _worker_main(conn: Connection) -> None:
+    # Worker processes each use one thread: jobs run in parallel across processes, and two
+    # busy-waiting thread pools on two cores ruin throughput.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    while True:
+        try:
+            job = conn.recv()
+        except EOFError:
+            return
+        if job is None:
+            return
+        try:
+            result = run_job(job)
+        except BaseException as exc:  # keep the worker alive: the row records the fault
+            result = failure_result(job, 0.0, f"worker: {type(exc).__name__}: {exc}")
+        conn.send(result)
+
+
+@dataclass
+class _Worker:
+    """A worker process and the job it runs now (mutable: the pool reuses the slot)."""
+
+    process: mp.process.BaseProcess
+    conn: Connection
+    job: Job | None = None
+    started: float = 0.0
+
+
+def _context() -> Any:
+    # fork where there is one: a worker starts without re-importing solvers and torch
+    methods = mp.get_all_start_methods()
+    return mp.get_context("fork" if "fork" in methods else "spawn")
+
+
+def execute(jobs: list[Job], n_workers: int = 1) -> Generator[tuple[Job, JobResult], None, None]:
+    """Run jobs in ``n_workers`` worker processes, yielding ``(job, result)`` as they finish.
+
+    A job that overruns its time limit by more than :data:`~mapfbench.job.GRACE_S` has its
+    worker killed and replaced (a ``timeout`` row); a worker that dies gives an ``error`` row.
+    Results are independent of ``n_workers``: each job is a pure function of its fields.
+    Closing the generator stops the workers.
+    """
+    ctx = _context()
+    pending = list(reversed(jobs))
+    workers: list[_Worker] = []
+
+    def spawn() -> _Worker:
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        proc.start()
+        child.close()
+        return _Worker(proc, parent)
+
+    try:
+        for _ in range(max(1, min(n_workers, len(jobs)))):
+            workers.append(spawn())
+        while pending or any(w.job is not None for w in workers):
+            for w in workers:
+                if w.job is None and pending:
+                    w.job = pending.pop()
+                    w.started = time.monotonic()
+                    w.conn.send(w.job)
+            busy = [w for w in workers if w.job is not None]
+            ready = wait([w.conn for w in busy], timeout=0.2)
+            now = time.monotonic()
+            for w in busy:
+                job = w.job
+                assert job is not None
+                result: JobResult | None = None
+                replace = False
+                if w.conn in ready:
+                    try:
+                        result = w.conn.recv()
+                    except (EOFError, OSError):
+                        code = w.process.exitcode
+                        w.process.join(timeout=1)
+                        code = w.process.exitcode if code is None else code
+                        result = failure_result(
+                            job, now - w.started, f"worker process died (exit code {code})"
+                        )
+                        replace = True
+                elif now - w.started > job.time_limit + GRACE_S:
+                    result = failure_result(job, now - w.started, "timeout")
+                    replace = True
+                if result is None:
+                    continue
+                if replace:
+                    w.process.kill()
+                    w.process.join()
+                    w.conn.close()
+                    fresh = spawn()
+                    w.process, w.conn = fresh.process, fresh.conn
+                w.job = None
+                yield job, result
+    finally:
+        for w in workers:
+            try:
+                if w.process.is_alive():
+                    if w.job is None:
+                        w.conn.send(None)
+                        w.process.join(timeout=2)
+                    if w.process.is_alive():
+                        w.process.kill()
+                        w.process.join()
+            except (OSError, BrokenPipeError):
+                pass
+            w.conn.close()
