@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from g2rl.replay import ReplayBatch
-from mapfbench.grid import MOVES
+from mapfbench.actions import MOVES, actions_of_moves
 
 __all__ = ["N_SYMMETRIES", "augment_batch", "transform_actions", "transform_states"]
 
@@ -47,8 +47,7 @@ def _action_table(code: int) -> np.ndarray:
     if code & 4:
         moves[:, 1] = -moves[:, 1]
     # action a becomes the action whose move is a's move turned
-    same = (moves[:, None, :] == MOVES[None, :, :]).all(axis=2)
-    return same.argmax(axis=1)
+    return actions_of_moves(moves)
 
 
 _ACTION_TABLES = np.stack([_action_table(c) for c in range(N_SYMMETRIES)])

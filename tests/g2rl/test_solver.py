@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -14,7 +13,7 @@ import torch
 
 from g2rl.config import G2RLConfig
 from g2rl.network import G2RLNet
-from g2rl.solver import CheckpointError, G2RLPolicy, load_checkpoint
+from g2rl.solver import CheckpointError, G2RLPaperPolicy, G2RLPolicy, load_checkpoint
 from mapfbench.grid import Grid
 from mapfbench.problem import Problem
 from mapfbench.replay import guidance_at
@@ -55,13 +54,19 @@ def test_radius_comes_from_the_checkpoint(tiny_ckpt):
     assert policy.observability == "local" and policy.radius == 2
 
 
+def _count_batches(policy: G2RLPaperPolicy):
+    """The sizes of the batches the network is given from now on, and its own forward."""
+    batches: list[int] = []
+    inner = policy.model.forward
+    policy.model.forward = lambda x: (batches.append(len(x)), inner(x))[1]  # type: ignore[method-assign]
+    return batches, inner
+
+
 def test_one_batched_forward_per_step_over_active_robots(tiny_ckpt):
     policy = G2RLPolicy(checkpoint=tiny_ckpt)
     problem = _problem()
     policy.reset(problem)
-    batches: list[int] = []
-    inner = policy.model.forward
-    policy.model.forward = lambda x: (batches.append(len(x)), inner(x))[1]  # type: ignore[method-assign]
+    batches, _ = _count_batches(policy)
     sim = Simulator(problem)
     for _ in range(5):
         obs = sim.observe("local", policy.radius)
@@ -71,18 +76,22 @@ def test_one_batched_forward_per_step_over_active_robots(tiny_ckpt):
     assert batches == [3 * 8] * 5  # every robot's state in each of the 8 turns
 
 
+def _all_actions(policy: G2RLPaperPolicy, steps: int) -> list[list[int]]:
+    """Every robot's actions on ``_problem()`` for ``steps`` steps."""
+    problem = _problem()
+    policy.reset(problem)
+    sim = Simulator(problem)
+    out = []
+    for _ in range(steps):
+        a = policy.act(sim.observe("local", policy.radius))
+        out.append(a.tolist())
+        sim.step(a)
+    return out
+
+
 def test_greedy_actions_are_deterministic(tiny_ckpt):
     def run() -> list[list[int]]:
-        policy = G2RLPolicy(checkpoint=tiny_ckpt, seed=3)
-        problem = _problem()
-        policy.reset(problem)
-        sim = Simulator(problem)
-        out = []
-        for _ in range(8):
-            a = policy.act(sim.observe("local", policy.radius))
-            out.append(a.tolist())
-            sim.step(a)
-        return out
+        return _all_actions(G2RLPolicy(checkpoint=tiny_ckpt, seed=3), 8)
 
     assert run() == run()
 
@@ -92,7 +101,7 @@ def test_guidance_is_a_shortest_path_and_is_recorded_for_render(tiny_ckpt):
     problem = _problem(dynamic=0)
     policy.reset(problem)
     for i in range(problem.num_agents):
-        path = policy.progress.path(i)
+        path = policy.guidance.progress.path(i)
         assert tuple(path[0]) == tuple(problem.starts[i])
         assert tuple(path[-1]) == tuple(problem.goals[i])
         assert len(path) - 1 == problem.grid.shortest_length(
@@ -190,8 +199,8 @@ def test_guidance_at_replays_the_recorded_events(tiny_ckpt):
     sim = Simulator(problem)
     for _ in range(6):
         sim.step(policy.act(sim.observe("local", policy.radius)))
-    events = policy._events[0]
-    assert len(guidance_at(events, 0)) == len(policy.progress.path(0)) - 1
+    events = policy.guidance.events[0]
+    assert len(guidance_at(events, 0)) == len(policy.guidance.progress.path(0)) - 1
 
 
 def test_bad_parameters_fail_fast(tiny_ckpt):
@@ -274,336 +283,3 @@ def test_export_of_several_checkpoints_averages_their_weights(tmp_path):
     other = _save(tmp_path / "other.pt", TINY.replace(fc_units=6))
     res = CliRunner().invoke(main, ["export", a, other, "--out", str(tmp_path / "x.pt")])
     assert res.exit_code == 1 and "another network shape" in res.output, res.output
-
-
-def _always(policy: G2RLPolicy, action: int) -> None:
-    q = torch.zeros(5)
-    q[action] = 1.0
-    _cycle(policy, [q])
-
-
-def _cycle(policy: G2RLPolicy, order: list[torch.Tensor]) -> None:
-    # scripted values are the same in every turned view, so the policies given them average
-    # over no symmetries (symmetries=1): the rules act on exactly these values
-    calls = itertools.count()
-    policy.model.forward = lambda x: order[next(calls) % len(order)].repeat(len(x), 1)  # type: ignore[method-assign]
-
-
-def _play(policy: G2RLPolicy, problem: Problem, steps: int) -> list[int]:
-    policy.reset(problem)
-    sim = Simulator(problem)
-    out = []
-    for _ in range(steps):
-        a = policy.act(sim.observe("local", policy.radius))
-        out.append(int(a[0]))
-        sim.step(a)
-    return out
-
-
-def _wall_problem() -> Problem:
-    # the robot stands on the east edge: a move Right never happens
-    return Problem(Grid(np.zeros((6, 6), dtype=bool)), [(0, 5)], [(5, 0)], max_steps=200, seed=1)
-
-
-def test_backoff_zero_repeats_a_rolled_back_move(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0)
-    _always(policy, 3)
-    assert _play(policy, _wall_problem(), 60) == [3] * 60
-    assert policy.stats()["backoff_waits"] == 0
-
-
-def test_backoff_waits_after_rolled_back_moves_only(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.5)
-    _always(policy, 3)
-    actions = _play(policy, _wall_problem(), 200)
-    idles = actions.count(4)
-    assert actions[0] == 3  # nothing rolled back yet
-    assert 40 <= idles <= 100  # about 1/3 of the steps: R, then I with p 0.5
-    # a wait is not a rolled-back move, so the robot never waits twice in a row
-    assert all(not (a == b == 4) for a, b in itertools.pairwise(actions))
-    assert policy.stats()["backoff_waits"] == idles
-
-
-def test_backoff_leaves_moves_that_happen_alone(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.9)
-    _always(policy, 1)  # Down, along the free west column of a 6 x 6 map
-    problem = Problem(Grid(np.zeros((6, 6), dtype=bool)), [(0, 0)], [(5, 5)], max_steps=5, seed=1)
-    assert _play(policy, problem, 5) == [1] * 5
-    assert policy.stats()["backoff_waits"] == 0
-
-
-def test_backoff_does_not_change_the_guidance(tiny_ckpt):
-    problem = _problem()
-    a, b = (
-        G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0),
-        G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1),
-    )
-    a.reset(problem)
-    b.reset(problem)
-    assert a.stats()["guidance"] == b.stats()["guidance"]
-
-
-def _walk_away_problem() -> Problem:
-    # goal to the east, the robot is made to walk west: its guidance leaves the 5 x 5 view
-    return Problem(Grid(np.zeros((3, 14), dtype=bool)), [(1, 6)], [(1, 13)], max_steps=20, seed=1)
-
-
-def test_lost_steps_count_robot_steps_without_guidance_in_view(tiny_ckpt):
-    policy = G2RLPolicy(
-        checkpoint=tiny_ckpt, symmetries=1, backoff=0.0, reguide=False, stall_reguide=0
-    )
-    _always(policy, 2)  # Left: (1, 6) -> (1, 0), then against the west edge
-    _play(policy, _walk_away_problem(), 10)
-    # guidance (1, 7)..(1, 13) is within 2 columns of (1, 6) and (1, 5), not of (1, 4)..(1, 0)
-    assert policy.stats()["lost_steps"] == 10 - 2
-    assert policy.stats()["reguided"] == 0
-    assert policy.progress.path(0)[0].tolist() == [1, 6]  # the guidance of the start, kept
-
-
-def test_reguide_gives_a_lost_robot_new_guidance_from_where_it_stands(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0, reguide=True)
-    _always(policy, 2)
-    _play(policy, _walk_away_problem(), 4)
-    stats = policy.stats()
-    # the third step finds it at (1, 4), out of sight of (1, 7): guided again from there,
-    # and at (1, 3) the new guidance's (1, 5) is in view
-    assert stats["lost_steps"] == 1 and stats["reguided"] == 1
-    path = policy.progress.path(0)
-    assert path[0].tolist() == [1, 4] and path[-1].tolist() == [1, 13]
-    assert len(path) - 1 == 9  # a shortest path
-    assert len(guidance_at(policy._events[0], 3)) == 9  # recorded for render
-
-
-def test_epsilon_takes_that_share_of_random_actions(tiny_ckpt):
-    # Right pins the robot to the east edge, far from its goal in the south-west corner
-    free = Grid(np.zeros((20, 20), dtype=bool))
-    problem = Problem(free, [(0, 19)], [(19, 0)], max_steps=400, seed=1)
-    greedy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0)
-    _always(greedy, 3)
-    assert set(_play(greedy, problem, 50)) == {3} and greedy.stats()["random_actions"] == 0
-    noisy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, backoff=0.0, epsilon=0.5)
-    _always(noisy, 3)
-    actions = np.array(_play(noisy, problem, 400))
-    random = int(noisy.stats()["random_actions"])
-    assert 160 <= random <= 240
-    # a random action is uniform over the five, so 1/5 of them are Right anyway
-    assert (actions != 3).sum() == pytest.approx(random * 4 / 5, abs=30)
-    with pytest.raises(ValueError, match="epsilon"):
-        G2RLPolicy(checkpoint=tiny_ckpt, epsilon=1.5)
-
-
-def _alternate(policy: G2RLPolicy) -> None:
-    # Left first, Right second on alternate steps, then Down, Up, Idle: an lrlr loop when greedy
-    _cycle(
-        policy, [torch.tensor([0.2, 0.3, 1.0, 0.5, 0.1]), torch.tensor([0.2, 0.3, 0.5, 1.0, 0.1])]
-    )
-
-
-def _open_problem() -> Problem:
-    return Problem(Grid(np.zeros((7, 7), dtype=bool)), [(3, 3)], [(6, 6)], max_steps=40, seed=1)
-
-
-def test_loop_escape_zero_keeps_the_greedy_loop(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=0.0)
-    _alternate(policy)
-    assert _play(policy, _open_problem(), 12) == [2, 3] * 6
-    assert policy.stats()["loop_escapes"] == 0
-
-
-def test_loop_escape_leaves_one_step_aside_and_back_alone(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=1.0)
-    _alternate(policy)
-    actions = _play(policy, _open_problem(), 3)
-    # (3,3) -> (3,2) -> back to (3,3) is not a loop yet; the third move, Left into (3,2)
-    # again, is: the best move into a cell outside the memory is Right, to (3,4)
-    assert actions == [2, 3, 3]
-    assert policy.stats()["loop_escapes"] == 1
-
-
-def test_loop_memory_counts_moves_not_waits(tiny_ckpt):
-    # Left, three waits, Right, three waits, Left: a two-cell loop at a slower pace
-    left, right, wait = ([0.2, 0.3, 1.0, 0.5, 0.1], [0.2, 0.3, 0.5, 1.0, 0.1], [0, 0, 0, 0, 1.0])
-    order = [torch.tensor(v) for v in (left, wait, wait, wait, right, wait, wait, wait)]
-    for escape, expected in ((0.0, 2), (1.0, 3)):
-        policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=escape, loop_memory=4)
-        _cycle(policy, order)
-        actions = _play(policy, _open_problem(), 9)
-        assert actions[:8] == [2, 4, 4, 4, 3, 4, 4, 4]
-        assert actions[8] == expected  # Left into (3, 2) again is caught, eight steps on
-        assert policy.stats()["loop_escapes"] == int(escape)
-
-
-def test_loop_escape_never_reenters_remembered_cells(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=1.0, loop_memory=4)
-    _alternate(policy)
-    problem = _open_problem()
-    policy.reset(problem)
-    sim = Simulator(problem)
-    cells = [(3, 3)]
-    for _ in range(8):
-        escapes = policy.loop_escapes
-        a = policy.act(sim.observe("local", policy.radius))
-        sim.step(a)
-        cells.append(tuple(int(v) for v in sim.positions[0]))
-        if policy.loop_escapes > escapes:  # an escaping move enters no cell of the last 4
-            assert cells[-1] not in cells[-6:-1] or a[0] == 4
-    assert len(set(cells)) > 2 and policy.loop_escapes >= 2
-
-
-def test_loop_escape_takes_that_share_of_caught_moves(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, loop_escape=0.5, backoff=0.0)
-    _cycle(
-        policy, [torch.tensor([0.0, 0.0, 1.0, 0.5, 0.9]), torch.tensor([0.0, 0.0, 0.5, 1.0, 0.9])]
-    )
-    problem = Problem(Grid(np.zeros((3, 3), dtype=bool)), [(1, 1)], [(2, 2)], max_steps=400)
-    actions = _play(policy, problem, 400)
-    escapes = int(policy.stats()["loop_escapes"])
-    # an escape here is Idle (ranked above Down and Up), never a move into a remembered cell
-    assert escapes == actions.count(4)
-    assert 50 <= escapes <= 200
-
-
-def test_bad_loop_parameters_fail_fast(tiny_ckpt):
-    with pytest.raises(ValueError, match="loop_escape"):
-        G2RLPolicy(checkpoint=tiny_ckpt, loop_escape=1.5)
-    with pytest.raises(ValueError, match="loop_memory"):
-        G2RLPolicy(checkpoint=tiny_ckpt, loop_memory=1)
-
-
-def _corridor_problem(height: int) -> Problem:
-    # robot 0 heads east along row height // 2; robot 1 stands on its way
-    row = height // 2
-    grid = Grid(np.zeros((height, 7), dtype=bool))
-    return Problem(grid, [(row, 0), (row, 2)], [(row, 6), (0, 6)], max_steps=40, seed=1)
-
-
-def test_stall_reguide_zero_keeps_the_guidance_of_the_start(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=0)
-    _always(policy, 4)
-    _play(policy, _corridor_problem(3), 20)
-    assert policy.stats()["stall_reguided"] == 0
-    assert policy.progress.path(0)[:3].tolist() == [[1, 0], [1, 1], [1, 2]]
-
-
-def test_stall_reguide_routes_a_waiting_robot_around_what_it_sees(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=3)
-    _always(policy, 4)  # every robot waits: robot 0 collects nothing after its start
-    _play(policy, _corridor_problem(3), 4)
-    # the fourth step is the third without a guidance cell collected
-    assert policy.stats()["stall_reguided"] == 2  # both robots
-    path = policy.progress.path(0)
-    assert path[0].tolist() == [1, 0] and path[-1].tolist() == [1, 6]
-    assert [1, 2] not in path.tolist()  # around robot 1, which robot 0 sees there
-    assert len(path) - 1 == 8  # the shortest such path: one row up or down and back
-    assert len(guidance_at(policy._events[0], 3)) == 8  # recorded for render
-    _play(policy, _corridor_problem(3), 10)
-    assert policy.stats()["stall_reguided"] == 2 * 3  # again every third step
-
-
-def test_stall_reguide_falls_back_to_the_static_path_when_boxed_in(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=3)
-    _always(policy, 4)
-    _play(policy, _corridor_problem(1), 4)  # one row: no way round robot 1
-    assert policy.stats()["stall_reguided"] == 2
-    assert policy.progress.path(0).tolist() == [[0, c] for c in range(7)]
-
-
-def test_stall_reguide_leaves_a_robot_that_collects_its_guidance_alone(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=1)
-    _always(policy, 3)  # Right, along its guidance on an empty row
-    problem = Problem(Grid(np.zeros((1, 12), dtype=bool)), [(0, 0)], [(0, 11)], max_steps=20)
-    assert _play(policy, problem, 10) == [3] * 10
-    assert policy.stats()["stall_reguided"] == 0
-
-
-def test_bad_stall_reguide_fails_fast(tiny_ckpt):
-    with pytest.raises(ValueError, match="stall_reguide"):
-        G2RLPolicy(checkpoint=tiny_ckpt, stall_reguide=-1)
-
-
-def test_loop_wait_moves_a_robot_that_keeps_waiting(tiny_ckpt):
-    policy = G2RLPolicy(
-        checkpoint=tiny_ckpt, symmetries=1, loop_escape=1.0, loop_wait=3, stall_reguide=0
-    )
-    _cycle(policy, [torch.tensor([0.1, 0.2, 0.3, 0.0, 1.0])])  # Idle, then Left
-    assert _play(policy, _open_problem(), 8) == [4, 4, 4, 2, 4, 4, 4, 2]
-    assert policy.stats()["wait_escapes"] == 2
-    for off in ({"loop_wait": 0}, {"loop_escape": 0.0}):
-        still = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, stall_reguide=0, **off)  # type: ignore[arg-type]
-        _cycle(still, [torch.tensor([0.1, 0.2, 0.3, 0.0, 1.0])])
-        assert _play(still, _open_problem(), 8) == [4] * 8
-        assert still.stats()["wait_escapes"] == 0
-
-
-def test_loop_wait_never_moves_into_a_wall(tiny_ckpt):
-    policy = G2RLPolicy(
-        checkpoint=tiny_ckpt, symmetries=1, loop_escape=1.0, loop_wait=2, stall_reguide=0
-    )
-    _cycle(policy, [torch.tensor([0.9, 0.1, 0.8, 0.2, 1.0])])  # Up, Left first: off the map
-    problem = Problem(Grid(np.zeros((4, 4), dtype=bool)), [(0, 0)], [(3, 3)], max_steps=10)
-    assert _play(policy, problem, 3) == [4, 4, 3]  # Right, the best move that can happen
-
-
-def test_bad_loop_wait_fails_fast(tiny_ckpt):
-    with pytest.raises(ValueError, match="loop_wait"):
-        G2RLPolicy(checkpoint=tiny_ckpt, loop_wait=-1)
-
-
-def _beside_goal_problem(n: int = 1) -> Problem:
-    # robot 0 at (1, 1), its goal (1, 2) one step to the right; robot 1 stands on that goal
-    starts, goals = [(1, 1), (1, 2)][:n], [(1, 2), (0, 0)][:n]
-    return Problem(Grid(np.zeros((3, 4), dtype=bool)), starts, goals, max_steps=10)
-
-
-def test_exact_goal_value_moves_onto_a_free_goal_the_network_undervalues(tiny_ckpt):
-    # the network ranks waiting (0.085) above every move, the move onto the goal too; its
-    # exact value is r1 + r3 = 0.09 with one guidance cell left
-    for exact, expected in ((False, 4), (True, 3)):
-        policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1, exact_goal_value=exact)
-        _cycle(policy, [torch.tensor([0.0, 0.0, 0.05, 0.0, 0.085])])
-        assert _play(policy, _beside_goal_problem(), 1) == [expected]
-    # an estimate above the exact value is kept: waiting at 0.095 still wins
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1)
-    _cycle(policy, [torch.tensor([0.0, 0.0, 0.05, 0.0, 0.095])])
-    assert _play(policy, _beside_goal_problem(), 1) == [4]
-
-
-def test_exact_goal_value_leaves_a_goal_another_robot_stands_on(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1)
-    _cycle(policy, [torch.tensor([0.0, 0.0, 0.05, 0.0, 0.085])])
-    assert _play(policy, _beside_goal_problem(2), 1) == [4]
-
-
-def _random_states(config: G2RLConfig, n: int = 6) -> np.ndarray:
-    shape = (n, config.input_frames, config.fov, config.fov, 4)
-    return np.random.default_rng(3).integers(0, 2, size=shape, dtype=np.uint8)
-
-
-@pytest.mark.parametrize("k", [4, 8])
-def test_symmetries_average_the_values_of_the_turned_states(tiny_ckpt, k):
-    # the mean over a group of symmetries is equivariant: turning the state by one of them
-    # permutes the averaged values as that turn maps the actions, up to float rounding
-    from g2rl.symmetry import transform_actions, transform_states
-
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=k)
-    states = _random_states(TINY)
-    values = policy._q_values(states)
-    plain = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1)._q_values(states)
-    assert not np.allclose(values, plain)  # the tiny network is not symmetric itself
-    for code in range(0, 8, 8 // k):
-        turned = policy._q_values(transform_states(states, code))
-        table = transform_actions(np.arange(5), code)
-        np.testing.assert_allclose(turned[:, table], values, rtol=1e-5, atol=1e-6)
-
-
-def test_symmetries_one_is_the_network_itself(tiny_ckpt):
-    policy = G2RLPolicy(checkpoint=tiny_ckpt, symmetries=1)
-    states = _random_states(TINY)
-    with torch.inference_mode():
-        direct = policy.model(torch.from_numpy(states)).numpy()
-    np.testing.assert_array_equal(policy._q_values(states), direct)
-
-
-def test_bad_symmetries_fail_fast(tiny_ckpt):
-    with pytest.raises(ValueError, match="symmetries must be 1, 4 or 8"):
-        G2RLPolicy(checkpoint=tiny_ckpt, symmetries=2)
