@@ -4,16 +4,12 @@ from __future__ import annotations
 
 import functools
 import os
-import pickle
-import zipfile
 from collections.abc import Sequence
-from importlib.resources import files
-from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
-from g2rl.config import G2RLConfig
+from g2rl.checkpoint import CheckpointError, load_checkpoint, shipped
 from g2rl.execution import ROBUST_STATS, Forward, RobotGuidance, Rule, Step, robust_rules
 from g2rl.observation import FrameHistory, frames_from_observation
 from mapfbench.actions import IDLE
@@ -21,9 +17,6 @@ from mapfbench.observation import Observation
 from mapfbench.problem import Problem
 from mapfbench.replay import encode_run_guidance
 from mapfbench.solvers import Policy
-
-if TYPE_CHECKING:
-    from g2rl.network import G2RLNet
 
 __all__ = [
     "CheckpointError",
@@ -33,87 +26,6 @@ __all__ = [
     "load_checkpoint",
     "shipped",
 ]
-
-CHECKPOINT_PACKAGE = "g2rl.checkpoints"
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that is missing, unreadable or made for another network."""
-
-
-def shipped(name: str) -> Path:
-    """Path of a checkpoint shipped in the package (``g2rl/checkpoints/NAME``)."""
-    return Path(str(files(CHECKPOINT_PACKAGE).joinpath(name)))
-
-
-@functools.lru_cache(maxsize=4)
-def load_checkpoint(path: str, device: str = "cpu") -> tuple[G2RLNet, G2RLConfig]:
-    """The network (eval mode, on ``device``) and config of a ``policy.pt``-style checkpoint.
-
-    Accepts what ``g2rl train`` writes (``policy.pt``, ``policy_best.pt``, ``checkpoint.pt`` or
-    a run directory) and the half-precision files shipped in ``g2rl/checkpoints``.
-    Cached per process, so the jobs of one worker share one model.
-
-    Raises
-    ------
-    CheckpointError
-        Naming the file and what was wrong: missing, truncated or not a checkpoint, or
-        weights whose shapes do not fit the network its config describes.
-    """
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    import torch
-
-    from g2rl.network import G2RLNet
-    from g2rl.train import CHECKPOINT, POLICY
-
-    p = Path(path)
-    if p.is_dir():
-        p = p / POLICY if (p / POLICY).exists() else p / CHECKPOINT
-    if not p.is_file():
-        raise CheckpointError(f"{p}: G2RL checkpoint not found")
-    try:
-        data = torch.load(p, map_location="cpu", weights_only=p.name != CHECKPOINT)
-    except (
-        RuntimeError,
-        EOFError,
-        OSError,
-        zipfile.BadZipFile,
-        ValueError,
-        pickle.UnpicklingError,
-    ) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise CheckpointError(f"{p}: not a readable G2RL checkpoint (truncated?): {msg}") from None
-    if not isinstance(data, dict) or "model" not in data or "config" not in data:
-        raise CheckpointError(f"{p}: expected a dict with 'model' and 'config' (a g2rl train file)")
-    try:
-        config = G2RLConfig.from_dict(dict(data["config"]))
-    except (TypeError, ValueError) as exc:
-        raise CheckpointError(f"{p}: bad config in checkpoint: {exc}") from None
-    model = G2RLNet(config)
-    expected = model.state_dict()
-    state = data["model"]
-    missing = sorted(set(expected) - set(state))
-    extra = sorted(set(state) - set(expected))
-    wrong = [
-        f"{k}: file {tuple(state[k].shape)}, network {tuple(v.shape)}"
-        for k, v in expected.items()
-        if k in state and tuple(state[k].shape) != tuple(v.shape)
-    ]
-    if missing or extra or wrong:
-        detail = "; ".join(
-            [
-                *wrong[:3],
-                *(f"missing {k}" for k in missing[:3]),
-                *(f"unexpected {k}" for k in extra[:3]),
-            ]
-        )
-        raise CheckpointError(
-            f"{p}: weights do not fit the network of its config (fov {config.fov}, "
-            f"{config.input_frames} frames, conv {config.conv_channels}, LSTM "
-            f"{config.lstm_units}, FC {config.fc_units}): {detail}"
-        )
-    model.load_state_dict({k: v.float() for k, v in state.items()})
-    return model.to(device).eval(), config
 
 
 class G2RLPaperPolicy(Policy):
