@@ -56,15 +56,10 @@ POLICY_BEST = "policy_best.pt"
 CHECKPOINT_PACKAGE = "g2rl.checkpoints"
 """The package whose directory holds the shipped checkpoints."""
 
-# Errors torch.load raises on a file that is no (complete) torch file.
-_UNREADABLE = (
-    RuntimeError,
-    EOFError,
-    OSError,
-    zipfile.BadZipFile,
-    ValueError,
-    pickle.UnpicklingError,
-)
+# What torch.load raises on a file that is no (complete) torch file: the weights-only
+# unpickler fed arbitrary bytes fails in many ways (IndexError, KeyError, struct.error, ...),
+# so every Exception of the load counts as "not readable".
+_UNREADABLE = (Exception,)
 
 
 class CheckpointError(ValueError):

@@ -148,6 +148,19 @@ def test_a_truncated_policy_gives_one_line_naming_the_file(tmp_path: Path) -> No
     assert "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize(
+    "content",
+    [b"root:x:0:0:root:/root:/bin/bash\n", b"", bytes(range(256)) * 4, b"PK\x03\x04broken"],
+    ids=["text", "empty", "bytes", "zip-header"],
+)
+def test_a_file_that_is_no_torch_file_gives_one_line(tmp_path: Path, content: bytes) -> None:
+    path = tmp_path / "other.pt"
+    path.write_bytes(content)
+    with pytest.raises(CheckpointError, match=r"other\.pt: not a readable G2RL checkpoint") as e:
+        load_checkpoint(str(path))
+    assert "\n" not in str(e.value) and "root:x" not in str(e.value)
+
+
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
