@@ -18,6 +18,7 @@ from baselines.mdd import (
     min_vertex_cover,
     min_weighted_vertex_cover,
 )
+from baselines.parameters import check_choice, check_flag
 from baselines.spacetime import Counters, plan_path
 from baselines.treesearch import (
     Child,
@@ -204,11 +205,11 @@ class CBS(TreeSearch):
     def __init__(
         self, *, bypass: bool = True, prioritize: bool = True, heuristic: str = "dg"
     ) -> None:
-        if heuristic not in HEURISTICS:
-            raise ValueError(f"CBS heuristic must be one of {HEURISTICS}, got {heuristic!r}")
-        self.bypass = bool(bypass)
-        self.prioritize = bool(prioritize) or heuristic != "none"
-        self.heuristic = heuristic
+        self.heuristic = check_choice(
+            "heuristic", heuristic, HEURISTICS, meaning="CBS's high-level heuristics"
+        )
+        self.bypass = check_flag("bypass", bypass)
+        self.prioritize = check_flag("prioritize", prioritize) or heuristic != "none"
 
     def tree(self, run: Run, root: Root) -> _Search:
         return _Search(self, run, root)

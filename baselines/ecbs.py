@@ -18,10 +18,14 @@ from baselines.mdd import (
     min_vertex_cover,
     min_weighted_vertex_cover,
 )
+from baselines.parameters import check_choice, check_flag, check_float
 from baselines.spacetime import plan_path
 from baselines.treesearch import Root, Run, Tree, TreeSearch, kept_conflicts, split
 
-__all__ = ["ECBS"]
+__all__ = ["ECBS", "HEURISTICS"]
+
+HEURISTICS = ("wdg", "dg", "none")
+"""Lower-bound heuristics of a CLEANUP node: weighted dependency graph, dependency graph, none."""
 
 _EPS = 1e-9
 FLEX_STEPS = 2
@@ -227,17 +231,14 @@ class ECBS(TreeSearch):
         heuristic: str = "wdg",
         flex: bool = True,
     ) -> None:
-        w = float(w)
-        if not (w >= 1.0) or math.isinf(w):
-            raise ValueError(f"ECBS suboptimality w must be a finite number >= 1, got {w!r}")
-        if heuristic not in ("wdg", "dg", "none"):
-            raise ValueError(f"ECBS heuristic must be 'wdg', 'dg' or 'none', got {heuristic!r}")
-        self.heuristic = heuristic
-        self.flex = bool(flex)
-        self.w = w
-        self.explicit = bool(explicit)
-        self.bypass = bool(bypass)
-        self.prioritize = bool(prioritize)
+        self.w = check_float("w", w, at_least=1.0, meaning="the suboptimality bound")
+        self.heuristic = check_choice(
+            "heuristic", heuristic, HEURISTICS, meaning="ECBS's lower-bound heuristics"
+        )
+        self.flex = check_flag("flex", flex)
+        self.explicit = check_flag("explicit", explicit)
+        self.bypass = check_flag("bypass", bypass)
+        self.prioritize = check_flag("prioritize", prioritize)
 
     def tree(self, run: Run, root: Root) -> _Search:
         return _Search(self, run, root)

@@ -6,7 +6,8 @@ import time
 
 from baselines.constraints import Constraints
 from baselines.env import Env, check_problem, to_positions
-from baselines.independent import check_seed, solver_rng
+from baselines.independent import solver_rng
+from baselines.parameters import check_int, check_seed
 from baselines.spacetime import Counters, plan_path
 from mapfbench.grid import Position
 from mapfbench.problem import Problem
@@ -95,19 +96,17 @@ class HCAStar(Planner):
     seed : int, default 0
         Mixed into the instance's solver stream for the priority orders.
     window : int, default 0
-        0 for full HCA*; otherwise the WHCA* window (steps).
+        0 for full HCA*; otherwise the WHCA* window (steps). At least 0.
     restarts : int, default 1000
-        Priority orders tried after the first one fails.
+        Priority orders tried after the first one fails; at least 0 (0 tries one order).
     """
 
     def __init__(self, *, seed: int = 0, window: int = 0, restarts: int = 1000) -> None:
         self.seed = check_seed(seed)
-        if isinstance(window, bool) or int(window) != window or window < 0:
-            raise ValueError(f"window must be a non-negative integer, got {window!r}")
-        if isinstance(restarts, bool) or int(restarts) != restarts or restarts < 0:
-            raise ValueError(f"restarts must be a non-negative integer, got {restarts!r}")
-        self.window = int(window)
-        self.restarts = int(restarts)
+        self.window = check_int("window", window, at_least=0, meaning="0 for full HCA*")
+        self.restarts = check_int(
+            "restarts", restarts, at_least=0, meaning="priority orders tried after the first"
+        )
         self._stats: dict[str, float | int] = {}
 
     def stats(self) -> dict[str, float | int]:

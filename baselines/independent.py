@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from baselines.parameters import check_seed
 from mapfbench.errors import NoPathError
 from mapfbench.grid import Position
 from mapfbench.problem import Problem
@@ -21,13 +22,6 @@ def solver_rng(problem: Problem, seed: int = 0) -> np.random.Generator:
     """
     base = problem.rng("solver")
     return np.random.default_rng([int(seed), *base.integers(0, 2**32, size=2).tolist()])
-
-
-def check_seed(seed: int) -> int:
-    """Validate a solver ``seed`` parameter (a non-negative integer)."""
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    return int(seed)
 
 
 class IndependentAStar(Planner):

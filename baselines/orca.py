@@ -7,8 +7,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from baselines.independent import check_seed, solver_rng
+from baselines.independent import solver_rng
 from baselines.orca_lp import agent_halfplanes, obstacle_halfplanes, solve_lists
+from baselines.parameters import check_flag, check_float, check_int, check_seed, check_view
 from mapfbench.actions import IDLE, MOVES, Action
 from mapfbench.observation import BLOCKED, Observability, Observation
 from mapfbench.problem import Problem
@@ -121,39 +122,37 @@ class DiscreteORCA(Policy):
         permitted_moves: bool = True,
         seed: int = 0,
     ) -> None:
-        if not (math.isfinite(neighbor_dist) and neighbor_dist >= 1.0):
-            raise ValueError(f"neighbor_dist must be at least 1, got {neighbor_dist!r}")
-        if isinstance(max_neighbors, bool) or not isinstance(max_neighbors, int | np.integer):
-            raise ValueError(f"max_neighbors must be an integer, got {max_neighbors!r}")
-        if max_neighbors < 1:
-            raise ValueError(f"max_neighbors must be at least 1, got {max_neighbors!r}")
-        for name, value in (
-            ("time_horizon", time_horizon),
-            ("time_horizon_obst", time_horizon_obst),
-            ("max_speed", max_speed),
-        ):
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be positive, got {value!r}")
-        if not 0.0 < agent_radius < 0.5:
-            raise ValueError(f"agent_radius must be in (0, 0.5), got {agent_radius!r}")
-        if not 0.0 <= idle_speed < max_speed:
-            raise ValueError(f"idle_speed must be in [0, max_speed), got {idle_speed!r}")
-        if not 0.0 <= perturbation < max_speed:
-            raise ValueError(f"perturbation must be in [0, max_speed), got {perturbation!r}")
-        if not 0.0 <= backoff < 1.0:
-            raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
-        self.neighbor_dist = float(neighbor_dist)
-        self.max_neighbors = int(max_neighbors)
-        self.time_horizon = float(time_horizon)
-        self.time_horizon_obst = float(time_horizon_obst)
-        self.agent_radius = float(agent_radius)
-        self.max_speed = float(max_speed)
-        self.idle_speed = float(idle_speed)
-        self.perturbation = float(perturbation)
-        self.backoff = float(backoff)
-        self.permitted_moves = bool(permitted_moves)
-        self.seed = check_seed(seed)
+        self.neighbor_dist = check_float(
+            "neighbor_dist", neighbor_dist, at_least=1.0, meaning="the sensing range in cells"
+        )
         self.radius = math.ceil(self.neighbor_dist)
+        check_view("neighbor_dist", neighbor_dist, 2 * self.radius + 1)
+        self.max_neighbors = check_int("max_neighbors", max_neighbors, at_least=1)
+        self.time_horizon = check_float("time_horizon", time_horizon, above=0.0)
+        self.time_horizon_obst = check_float("time_horizon_obst", time_horizon_obst, above=0.0)
+        self.max_speed = check_float("max_speed", max_speed, above=0.0)
+        self.agent_radius = check_float(
+            "agent_radius",
+            agent_radius,
+            above=0.0,
+            below=0.5,
+            meaning="robots in neighbouring cells must not touch",
+        )
+        self.idle_speed = check_float(
+            "idle_speed", idle_speed, at_least=0.0, below=self.max_speed, meaning="below max_speed"
+        )
+        self.perturbation = check_float(
+            "perturbation",
+            perturbation,
+            at_least=0.0,
+            below=self.max_speed,
+            meaning="below max_speed",
+        )
+        self.backoff = check_float(
+            "backoff", backoff, at_least=0.0, below=1.0, meaning="a probability below 1"
+        )
+        self.permitted_moves = check_flag("permitted_moves", permitted_moves)
+        self.seed = check_seed(seed)
         self._obstacle_table()
         self._counts = dict.fromkeys(
             ("lp_fallbacks", "wall_fallbacks", "orca_redirects", "backoff_waits"), 0
@@ -164,13 +163,16 @@ class DiscreteORCA(Policy):
         """View offsets whose cell square is in reach, with the half-plane of each."""
         r = self.radius
         assert r is not None
-        off = np.arange(-r, r + 1)
+        reach = self.time_horizon_obst * self.max_speed + self.agent_radius
+        # A square in reach has |dr|, |dc| <= reach + 1/2: only those offsets of the view
+        # are enumerated (the same ones in the same order), not the whole view.
+        span = r if reach + 0.5 >= r else int(reach + 0.5)
+        off = np.arange(-span, span + 1)
         dr, dc = (a.ravel() for a in np.meshgrid(off, off, indexing="ij"))
         # Nearest point of the unit square centred at (dr, dc) to the origin.
         gr = np.maximum(np.abs(dr) - 0.5, 0.0) * np.sign(dr)
         gc = np.maximum(np.abs(dc) - 0.5, 0.0) * np.sign(dc)
         dist = np.hypot(gr, gc)
-        reach = self.time_horizon_obst * self.max_speed + self.agent_radius
         keep = (dist > 0.0) & (dist <= reach)
         q = np.stack([gr[keep], gc[keep]], axis=1) / dist[keep, None]
         self._obs_normals, self._obs_offsets = obstacle_halfplanes(

@@ -6,7 +6,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from baselines.independent import check_seed, solver_rng
+from baselines.independent import solver_rng
+from baselines.parameters import check_float, check_int, check_seed, check_view
 from mapfbench.actions import IDLE, actions_of_moves
 from mapfbench.errors import NoPathError
 from mapfbench.grid import Position
@@ -35,9 +36,9 @@ class _Replanning(Policy):
     """
 
     def __init__(self, *, backoff: float = 0.5, seed: int = 0) -> None:
-        if not 0.0 <= backoff < 1.0:
-            raise ValueError(f"backoff must be in [0, 1), got {backoff!r}")
-        self.backoff = float(backoff)
+        self.backoff = check_float(
+            "backoff", backoff, at_least=0.0, below=1.0, meaning="a probability below 1"
+        )
         self.seed = check_seed(seed)
         self._replans = 0
         self._waits = 0
@@ -265,15 +266,12 @@ class LocalReplanning(_Replanning):
     radius: int | None = 7
 
     def __init__(self, *, fov: int = 15, backoff: float = 0.5, seed: int = 0) -> None:
-        if (
-            isinstance(fov, bool)
-            or not isinstance(fov, int | np.integer)
-            or fov < 3
-            or fov % 2 == 0
-        ):
-            raise ValueError(f"fov must be an odd integer >= 3, got {fov!r}")
+        meaning = "the side of a square view centred on the agent"
+        self.fov = check_int("fov", fov, at_least=3, meaning=meaning)
+        if self.fov % 2 == 0:
+            raise ValueError(f"fov must be odd ({meaning}), got {fov!r}")
+        check_view("fov", fov, self.fov)
         super().__init__(backoff=backoff, seed=seed)
-        self.fov = int(fov)
         self.radius = (self.fov - 1) // 2
         self._seen: np.ndarray | None = None
 

@@ -18,15 +18,18 @@ class GreedyDescent(Policy):
 
     Parameters
     ----------
-    patience : int
-        Steps an agent waits behind an occupied cell before it tries a sideways move.
+    patience : int, default 2
+        Steps an agent waits behind an occupied cell before it tries a sideways move;
+        at least 0.
     """
 
     observability = "global"
 
     def __init__(self, *, patience: int = 2) -> None:
-        if patience < 0:
-            raise ValueError(f"patience must be >= 0, got {patience}")
+        # Refuse a value outside the domain at construction, in one line naming it: a bool
+        # or a float (NaN never compares) would silently change what the policy does.
+        if isinstance(patience, bool) or not isinstance(patience, int) or patience < 0:
+            raise ValueError(f"patience must be an integer of at least 0, got {patience!r}")
         self.patience = patience
 
     def reset(self, problem: Problem) -> None:
