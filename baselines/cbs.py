@@ -18,7 +18,6 @@ from baselines.mdd import (
     min_vertex_cover,
     min_weighted_vertex_cover,
 )
-from baselines.parameters import check_choice, check_flag
 from baselines.spacetime import Counters, plan_path
 from baselines.treesearch import (
     Child,
@@ -29,6 +28,7 @@ from baselines.treesearch import (
     kept_conflicts,
     split,
 )
+from mapfbench.parameters import check_choice, check_flag
 
 __all__ = ["CBS", "HEURISTICS", "Child", "PairSolver", "split"]
 

@@ -18,9 +18,9 @@ from baselines.mdd import (
     min_vertex_cover,
     min_weighted_vertex_cover,
 )
-from baselines.parameters import check_choice, check_flag, check_float
 from baselines.spacetime import plan_path
 from baselines.treesearch import Root, Run, Tree, TreeSearch, kept_conflicts, split
+from mapfbench.parameters import check_choice, check_flag, check_float
 
 __all__ = ["ECBS", "HEURISTICS"]
 

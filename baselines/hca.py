@@ -7,9 +7,9 @@ import time
 from baselines.constraints import Constraints
 from baselines.env import Env, check_problem, to_positions
 from baselines.independent import solver_rng
-from baselines.parameters import check_int, check_seed
 from baselines.spacetime import Counters, plan_path
 from mapfbench.grid import Position
+from mapfbench.parameters import check_int, check_seed
 from mapfbench.problem import Problem
 from mapfbench.solvers import Planner
 

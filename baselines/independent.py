@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.parameters import check_seed
 from mapfbench.errors import NoPathError
 from mapfbench.grid import Position
+from mapfbench.parameters import check_seed
 from mapfbench.problem import Problem
 from mapfbench.search import astar
 from mapfbench.solvers import NoSolution, Planner

@@ -9,9 +9,9 @@ import numpy as np
 
 from baselines.independent import solver_rng
 from baselines.orca_lp import agent_halfplanes, obstacle_halfplanes, solve_lists
-from baselines.parameters import check_flag, check_float, check_int, check_seed, check_view
 from mapfbench.actions import IDLE, MOVES, Action
 from mapfbench.observation import BLOCKED, Observability, Observation
+from mapfbench.parameters import check_flag, check_float, check_int, check_seed, check_view
 from mapfbench.problem import Problem
 from mapfbench.solvers import Policy
 

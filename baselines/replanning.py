@@ -7,11 +7,11 @@ from typing import ClassVar
 import numpy as np
 
 from baselines.independent import solver_rng
-from baselines.parameters import check_float, check_int, check_seed, check_view
 from mapfbench.actions import IDLE, actions_of_moves
 from mapfbench.errors import NoPathError
 from mapfbench.grid import Position
 from mapfbench.observation import BLOCKED, EMPTY, Observability, Observation
+from mapfbench.parameters import check_float, check_int, check_seed, check_view
 from mapfbench.problem import Problem
 from mapfbench.search import astar, random_shortest_path
 from mapfbench.solvers import Policy

@@ -171,7 +171,7 @@ def test_the_example_plugin_checks_its_parameter(patience, monkeypatch):
 
 
 def test_the_helpers_examples_hold():
-    import baselines.parameters
+    import mapfbench.parameters
 
-    result = doctest.testmod(baselines.parameters)
+    result = doctest.testmod(mapfbench.parameters)
     assert result.attempted >= 5 and result.failed == 0

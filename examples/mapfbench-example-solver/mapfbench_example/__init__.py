@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mapfbench.grid import IDLE
+from mapfbench.actions import IDLE
 from mapfbench.observation import Observation
+from mapfbench.parameters import check_int
 from mapfbench.problem import Problem
 from mapfbench.solvers import Policy
 
@@ -28,9 +29,7 @@ class GreedyDescent(Policy):
     def __init__(self, *, patience: int = 2) -> None:
         # Refuse a value outside the domain at construction, in one line naming it: a bool
         # or a float (NaN never compares) would silently change what the policy does.
-        if isinstance(patience, bool) or not isinstance(patience, int) or patience < 0:
-            raise ValueError(f"patience must be an integer of at least 0, got {patience!r}")
-        self.patience = patience
+        self.patience = check_int("patience", patience, at_least=0)
 
     def reset(self, problem: Problem) -> None:
         self.dist = problem.grid.distance_maps(problem.goals).reshape(problem.num_agents, -1)

@@ -1,4 +1,4 @@
-"""Domain checks of solver constructor parameters, with one message format for all."""
+"""Domain checks of solver constructor parameters, one message format for every solver."""
 
 from __future__ import annotations
 
