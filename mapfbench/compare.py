@@ -14,8 +14,14 @@ import numpy as np
 import pandas as pd
 
 from mapfbench.errors import MapfbenchError
-from mapfbench.results import RUN_KEY, RUNS_FILE, read_results
-from mapfbench.resultsets import NOT_APPLICABLE, cannot_read, directory_metadata, success_values
+from mapfbench.results import RUN_KEY, RUNS_FILE, ResultsError
+from mapfbench.resultsets import (
+    NOT_APPLICABLE,
+    cannot_read,
+    directory_metadata,
+    read_directory,
+    success_values,
+)
 from mapfbench.texttable import MISSING, format_heading, format_table
 
 __all__ = [
@@ -222,16 +228,16 @@ def _load(path: str | Path, role: str) -> tuple[pd.DataFrame, pd.DataFrame, dict
     if not p.is_dir():
         raise CompareError(f"{role} {p}: not a directory")
     try:
-        runs, agents = read_results(p)
-    except FileNotFoundError as exc:
+        runs, agents = read_directory(p)
+        meta = directory_metadata(p)
+    except (FileNotFoundError, ResultsError) as exc:
         raise CompareError(f"{role}: {exc}") from None
     except Exception as exc:  # unreadable Parquet and the like
         raise CompareError(cannot_read(f"{role} {p}", exc)) from None
     missing = [c for c in (*RUN_KEY, "status") if c not in runs.columns]
-    if runs.empty or missing:
-        why = "no runs" if runs.empty else f"no column {', '.join(missing)}"
-        raise CompareError(f"{role} {p}: {why} in {RUNS_FILE}")
-    return runs, agents, directory_metadata(p)
+    if missing:
+        raise CompareError(f"{role} {p}: no column {', '.join(missing)} in {RUNS_FILE}")
+    return runs, agents, meta
 
 
 def _key(row: Any) -> tuple[str, int, str]:

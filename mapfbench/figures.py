@@ -3,13 +3,16 @@
 Multi-robot scenarios get the paper's Figure "Multi-robot path planning results": robots
 reached versus time step (mean over instances, a band of one standard deviation) above
 flowtime histograms in which a failed robot counts the step limit. Single-robot scenarios get
-moving-cost distributions per solver and scenario. The data functions need only numpy and
-pandas; the drawing functions import matplotlib lazily and raise
-:class:`MissingDependencyError` without it.
+moving-cost distributions per solver and scenario. Fewer than :data:`MIN_DISTRIBUTION` values
+are drawn as points, not as a histogram or a box; a solver keeps its colour, marker and place
+in every figure; :data:`MULTI_CAPTION` and :data:`SINGLE_CAPTION` say what the marks mean.
+The data functions need only numpy and pandas; the drawing functions import matplotlib lazily
+and raise :class:`MissingDependencyError` without it.
 """
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -20,7 +23,11 @@ import pandas as pd
 from mapfbench.resultsets import applicable, run_agents, success_values
 
 __all__ = [
+    "MIN_DISTRIBUTION",
+    "MULTI_CAPTION",
+    "SINGLE_CAPTION",
     "SOLVER_COLORS",
+    "SOLVER_MARKERS",
     "FlowtimeData",
     "MissingDependencyError",
     "ReachedCurve",
@@ -32,6 +39,7 @@ __all__ = [
     "require_matplotlib",
     "single_robot_figure",
     "solver_colors",
+    "solver_marker",
 ]
 
 SOLVER_COLORS = (
@@ -46,10 +54,26 @@ SOLVER_COLORS = (
     "#bcbd22",
     "#17becf",
 )
-"""matplotlib's tab10, one colour per solver in order of first appearance."""
-
-LINESTYLES = ("-", "--", "-.", ":")
-"""Line styles cycled per solver, so that identical curves of two solvers both show."""
+"""matplotlib's tab10; each solver label has its own (see :func:`solver_colors`)."""
+SOLVER_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "*")
+"""One marker per colour of :data:`SOLVER_COLORS`, so that coinciding lines stay apart."""
+MIN_DISTRIBUTION = 5
+"""Fewest values a histogram or box plot is drawn from; fewer are shown as points."""
+MULTI_CAPTION = (
+    "Top: robots that reached their goal by each time step, the mean over a scenario's "
+    "instances (marked line) with a band of ± one standard deviation (ddof 0) from "
+    f"{MIN_DISTRIBUTION} runs, else a thin line per run; markers tell apart lines that "
+    "coincide. Bottom: flowtime of each run (a robot that did not arrive counts the step "
+    f"limit): histograms where every solver has at least {MIN_DISTRIBUTION} runs, else one "
+    "point per run, hollow where the run failed; dashed: the flowtime of a run in which every "
+    "robot failed. A solver has the same colour and marker in every figure."
+)
+SINGLE_CAPTION = (
+    "Moving cost (steps / Manhattan distance) of each robot that reached its goal, per "
+    f"solver and scenario: a box (median, quartiles, whiskers to 1.5 IQR) from {MIN_DISTRIBUTION} "
+    "robots up, else one point per robot; white diamond: the mean; dotted: moving cost 1. A "
+    "solver has the same colour and marker in every figure."
+)
 
 PLOT_EXTRA_HINT = "pip install 'mapfbench[plot]'"
 
@@ -70,13 +94,39 @@ def require_matplotlib() -> Any:
 
 
 def solver_colors(solvers: Sequence[str]) -> dict[str, str]:
-    """A fixed colour per solver, so one solver looks the same in every figure."""
-    return {s: SOLVER_COLORS[i % len(SOLVER_COLORS)] for i, s in enumerate(solvers)}
+    """A colour per solver label, in the order given (the order figures show them).
+
+    The colour follows from the label (a CRC-32 of it picks the first choice in
+    :data:`SOLVER_COLORS`; labels that want a taken colour, in sorted order, take the next
+    free one), not from the position, so a solver keeps its colour whichever other solvers
+    a figure shows, unless two labels want the same colour.
+
+    Examples
+    --------
+    >>> both = solver_colors(["cbs", "astar"])
+    >>> list(both), both["cbs"] == solver_colors(["cbs"])["cbs"]
+    (['cbs', 'astar'], True)
+    """
+    taken: dict[str, str] = {}
+    n = len(SOLVER_COLORS)
+    for label in sorted(dict.fromkeys(solvers)):
+        want = zlib.crc32(label.encode()) % n
+        used = set(taken.values())
+        free = [SOLVER_COLORS[(want + k) % n] for k in range(n)]
+        taken[label] = next((c for c in free if c not in used), free[0])
+    return {s: taken[s] for s in solvers}
 
 
-def _linestyle(solver: str, colors: dict[str, str]) -> str:
-    order = list(colors)
-    return LINESTYLES[order.index(solver) % len(LINESTYLES)] if solver in colors else "-"
+def solver_marker(color: str) -> str:
+    """The marker that goes with a colour of :data:`SOLVER_COLORS` (a circle otherwise)."""
+    return SOLVER_MARKERS[SOLVER_COLORS.index(color)] if color in SOLVER_COLORS else "o"
+
+
+def _shown(colors: dict[str, str], present: Sequence[str]) -> list[str]:
+    """The solvers of ``present`` in the figures' order (that of ``colors``), the others
+    after them."""
+    have = set(present)
+    return [s for s in colors if s in have] + [s for s in present if s not in colors]
 
 
 def is_multi_robot(runs: pd.DataFrame, agents: pd.DataFrame, scenario: str) -> bool:
@@ -208,6 +258,100 @@ def _robots(runs: pd.DataFrame, scenario: str) -> str:
     return f"{lo} robots" if lo == hi else f"{lo}-{hi} robots"
 
 
+def _default_colors(runs: pd.DataFrame, scenarios: Sequence[str]) -> dict[str, str]:
+    sel = runs[runs["scenario"].isin(list(scenarios))]
+    return solver_colors(list(dict.fromkeys(map(str, sel["solver"]))))
+
+
+def _reached_panel(
+    ax: Any, curves: list[ReachedCurve], colors: dict[str, str], handles: dict[str, Any]
+) -> None:
+    """Mean robots reached per step with a band of one std (thin lines, one per run, where
+    a solver has fewer than :data:`MIN_DISTRIBUTION` runs); markers staggered along each
+    mean line, so that lines that coincide all show."""
+    by_solver = {c.solver: c for c in curves}
+    order = _shown(colors, list(by_solver))
+    for k, solver in enumerate(order):
+        curve = by_solver[solver]
+        color = colors.get(solver, "#333333")
+        mean, std = curve.mean, curve.std
+        top = float(curve.counts.max()) if curve.counts.size else 0.0
+        every = max(1, len(curve.steps) // 8)
+        (line,) = ax.plot(
+            curve.steps,
+            mean,
+            color=color,
+            lw=1.8,
+            marker=solver_marker(color),
+            markersize=5,
+            markevery=(k * every // max(len(order), 1), every),
+            label=solver,
+        )
+        if len(curve.counts) >= MIN_DISTRIBUTION:
+            lo, hi = np.clip(mean - std, 0, None), np.clip(mean + std, None, max(top, 1.0))
+            ax.fill_between(curve.steps, lo, hi, color=color, alpha=0.15, lw=0)
+        else:  # too few runs for a spread: the runs themselves
+            for counts in curve.counts:
+                ax.plot(curve.steps, counts, color=color, lw=0.7, alpha=0.4, label="_run")
+        handles.setdefault(solver, line)
+
+
+def _label(d: FlowtimeData) -> str:
+    return d.solver + (f" ({int(d.failed.sum())} failed)" if d.failed.any() else "")
+
+
+def _flowtime_panel(ax: Any, data: list[FlowtimeData], colors: dict[str, str]) -> None:
+    """Flowtime histograms when every solver has :data:`MIN_DISTRIBUTION` runs, else one
+    point per run (hollow: a failed run), a row per solver."""
+    from matplotlib.ticker import MaxNLocator
+
+    by_solver = {d.solver: d for d in data if len(d.values)}
+    order = _shown(colors, list(by_solver))
+    few = any(len(d.values) < MIN_DISTRIBUTION for d in by_solver.values())
+    if order and not few:
+        edges = np.histogram_bin_edges(
+            np.concatenate([by_solver[s].values for s in order]), bins=20
+        )
+        if edges[0] == edges[-1]:
+            edges = np.array([edges[0] - 0.5, edges[0] + 0.5])
+        for s in order:
+            d, color = by_solver[s], colors.get(s, "#333333")
+            ax.hist(d.values, bins=edges, histtype="stepfilled", alpha=0.25, color=color)
+            ax.hist(d.values, bins=edges, histtype="step", lw=1.6, color=color, label=_label(d))
+        ax.set_ylabel("instances")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    elif order:
+        for row, s in enumerate(order):
+            d, color = by_solver[s], colors.get(s, "#333333")
+            y = row + _spread(len(d.values))
+            face = np.where(d.failed, "none", color)
+            ax.scatter(
+                d.values,
+                y,
+                marker=solver_marker(color),
+                s=30,
+                facecolors=face,
+                edgecolors=color,
+                linewidths=1.2,
+                zorder=3,
+            )
+        ax.set_yticks(range(len(order)), [_label(by_solver[s]) for s in order], fontsize=8)
+        ax.set_ylim(len(order) - 0.5, -0.5)
+        ax.set_ylabel(f"a point per run (fewer than {MIN_DISTRIBUTION} runs)", fontsize=8)
+    limits = [d.limit for d in data if np.isfinite(d.limit)]
+    if limits:
+        ax.axvline(max(limits), color="#555555", ls="--", lw=1, label="every robot failed")
+    if order:
+        ax.legend(fontsize=7, loc="best")
+    ax.set_xlabel("flowtime (failed robots count the step limit)")
+    ax.grid(alpha=0.3)
+
+
+def _spread(n: int) -> np.ndarray:
+    """Vertical offsets that keep ``n`` points of one row apart (no randomness)."""
+    return np.linspace(-0.2, 0.2, n) if n > 1 else np.zeros(n)
+
+
 def multi_robot_figure(
     runs: pd.DataFrame,
     agents: pd.DataFrame,
@@ -217,8 +361,11 @@ def multi_robot_figure(
     """The paper's multi-robot figure for ``scenarios`` (one column each).
 
     Upper row: robots reached versus time step per solver, the mean over instances with a
-    band of one standard deviation. Lower row: flowtime histograms per solver; a dashed line
-    marks robots x step limit, the flowtime of a run in which every robot failed.
+    band of one standard deviation. Lower row: flowtime histograms per solver (one point per
+    run where a solver has fewer than :data:`MIN_DISTRIBUTION` runs); a dashed line marks
+    robots x step limit, the flowtime of a run in which every robot failed. Solvers appear
+    in the order of ``colors`` (default :func:`solver_colors` of the runs' solvers); the
+    caption is :data:`MULTI_CAPTION`.
 
     Returns
     -------
@@ -232,21 +379,13 @@ def multi_robot_figure(
     k = len(scenarios)
     if k == 0:
         raise ValueError("no scenarios to draw")
-    colors = colors or solver_colors(list(dict.fromkeys(map(str, runs["solver"]))))
+    colors = colors or _default_colors(runs, scenarios)
     fig = mfig.Figure(figsize=(4.3 * k, 7.0), layout="constrained")
     axes = fig.subplots(2, k, squeeze=False)
     handles: dict[str, Any] = {}
     for j, sc in enumerate(scenarios):
         ax = axes[0, j]
-        for curve in reached_curves(runs, agents, sc):
-            color = colors.get(curve.solver, "#333333")
-            mean, std = curve.mean, curve.std
-            top = float(curve.counts.max()) if curve.counts.size else 0.0
-            ls = _linestyle(curve.solver, colors)
-            (line,) = ax.plot(curve.steps, mean, color=color, lw=1.8, ls=ls, label=curve.solver)
-            lo, hi = np.clip(mean - std, 0, None), np.clip(mean + std, None, max(top, 1.0))
-            ax.fill_between(curve.steps, lo, hi, color=color, alpha=0.15, lw=0)
-            handles.setdefault(curve.solver, line)
+        _reached_panel(ax, reached_curves(runs, agents, sc), colors, handles)
         robots = _robots(runs, sc)
         ax.set_title(f"{sc}" + (f" ({robots})" if robots else ""), fontsize=10)
         ax.set_xlabel("time step")
@@ -255,40 +394,54 @@ def multi_robot_figure(
         ax.set_xlim(left=0)
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
-
-        ax = axes[1, j]
-        data = flowtime_data(runs, sc)
-        values = [d.values for d in data if len(d.values)]
-        if values:
-            edges = np.histogram_bin_edges(np.concatenate(values), bins=min(20, max(5, k * 4)))
-            if edges[0] == edges[-1]:
-                edges = np.array([edges[0] - 0.5, edges[0] + 0.5])
-            for d in data:
-                if not len(d.values):
-                    continue
-                color = colors.get(d.solver, "#333333")
-                label = d.solver + (f" ({int(d.failed.sum())} failed)" if d.failed.any() else "")
-                ax.hist(d.values, bins=edges, histtype="stepfilled", alpha=0.25, color=color)
-                ls = _linestyle(d.solver, colors)
-                ax.hist(
-                    d.values, bins=edges, histtype="step", lw=1.6, ls=ls, color=color, label=label
-                )
-            limits = [d.limit for d in data if np.isfinite(d.limit)]
-            if limits:
-                ax.axvline(max(limits), color="#555555", ls="--", lw=1, label="every robot failed")
-        ax.set_xlabel("flowtime (failed robots count the step limit)")
-        ax.set_ylabel("instances")
-        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.legend(fontsize=7, loc="upper right")
-        ax.grid(alpha=0.3)
+        _flowtime_panel(axes[1, j], flowtime_data(runs, sc), colors)
+    order = _shown(colors, list(handles))
     fig.legend(
-        list(handles.values()),
-        list(handles),
+        [handles[s] for s in order],
+        order,
         loc="outside upper center",
         ncols=min(len(handles), 6) or 1,
         fontsize=9,
     )
     return fig
+
+
+def _moving_cost_marks(ax: Any, vals: np.ndarray, x: float, color: str) -> Any:
+    """A box of ``vals`` at ``x`` (:data:`MIN_DISTRIBUTION` values or more) or its points;
+    the mean as a white diamond. Returns the legend handle."""
+    mean_style = {"marker": "D", "markerfacecolor": "white", "markeredgecolor": "k"}
+    if len(vals) >= MIN_DISTRIBUTION:
+        bp = ax.boxplot(
+            [vals],
+            positions=[x],
+            widths=0.7,
+            patch_artist=True,
+            showmeans=True,
+            meanprops=mean_style,
+            medianprops={"color": "k"},
+            flierprops={"markersize": 3, "markeredgecolor": color},
+        )
+        for patch in bp["boxes"]:
+            patch.set_facecolor(color)
+            patch.set_alpha(0.7)
+        return bp["boxes"][0]
+    pts = ax.scatter(
+        x + _spread(len(vals)) * 1.2,
+        vals,
+        marker=solver_marker(color),
+        s=28,
+        color=color,
+        edgecolors=_darker(color),
+        linewidths=0.6,
+        zorder=3,
+    )
+    ax.plot([x], [float(vals.mean())], ls="none", zorder=4, markersize=6, **mean_style)
+    return pts
+
+
+def _darker(color: str) -> str:
+    rgb = [int(color.lstrip("#")[i : i + 2], 16) for i in (0, 2, 4)]
+    return "#" + "".join(f"{round(v * 0.6):02x}" for v in rgb)
 
 
 def single_robot_figure(
@@ -297,16 +450,19 @@ def single_robot_figure(
     scenarios: Sequence[str],
     colors: dict[str, str] | None = None,
 ) -> Any:
-    """Moving-cost distributions (box plots) per solver, grouped by scenario.
+    """Moving-cost distributions per solver, grouped by scenario.
 
-    Only robots that reached their goal count, as in the paper's tables; the mean is a
-    white diamond. Returns a ``matplotlib.figure.Figure`` with one axes.
+    Only robots that reached their goal count, as in the paper's tables: a box plot where a
+    solver has :data:`MIN_DISTRIBUTION` robots or more, else one point per robot; the mean
+    is a white diamond. Solvers in the order of ``colors``; the caption is
+    :data:`SINGLE_CAPTION`. Returns a ``matplotlib.figure.Figure`` with one axes.
     """
     mfig = require_matplotlib()
     if not scenarios:
         raise ValueError("no scenarios to draw")
-    solvers = list(dict.fromkeys(map(str, runs[runs["scenario"].isin(scenarios)]["solver"])))
-    colors = colors or solver_colors(solvers)
+    colors = colors or _default_colors(runs, scenarios)
+    present = runs[runs["scenario"].isin(list(scenarios))]["solver"]
+    solvers = _shown(colors, list(dict.fromkeys(map(str, present))))
     width = max(5.0, 0.9 + len(scenarios) * (0.45 * len(solvers) + 0.5))
     fig = mfig.Figure(figsize=(min(width, 16.0), 4.2), layout="constrained")
     ax = fig.subplots()
@@ -319,20 +475,8 @@ def single_robot_figure(
             if vals is None or not len(vals):
                 continue
             color = colors.get(solver, "#333333")
-            bp = ax.boxplot(
-                [vals],
-                positions=[g * gap + s],
-                widths=0.7,
-                patch_artist=True,
-                showmeans=True,
-                meanprops={"marker": "D", "markerfacecolor": "white", "markeredgecolor": "k"},
-                medianprops={"color": "k"},
-                flierprops={"markersize": 3, "markeredgecolor": color},
-            )
-            for patch in bp["boxes"]:
-                patch.set_facecolor(color)
-                patch.set_alpha(0.7)
-            drawn.setdefault(solver, bp["boxes"][0])
+            handle = _moving_cost_marks(ax, vals, g * gap + s, color)
+            drawn.setdefault(solver, handle)
     ax.set_xticks([g * gap + (len(solvers) - 1) / 2 for g in range(len(scenarios))])
     ax.set_xticklabels(
         list(scenarios),
@@ -345,5 +489,6 @@ def single_robot_figure(
     ax.set_xlabel("scenario")
     ax.grid(axis="y", alpha=0.3)
     if drawn:
-        ax.legend(list(drawn.values()), list(drawn), fontsize=8, loc="upper left")
+        order = _shown(colors, list(drawn))
+        ax.legend([drawn[s] for s in order], order, fontsize=8, loc="upper left")
     return fig

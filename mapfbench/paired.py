@@ -15,6 +15,7 @@ import pandas as pd
 
 from mapfbench.compare import IDENTITY_COLUMNS, METRIC_COLUMNS
 from mapfbench.errors import MapfbenchError
+from mapfbench.results import ResultsError
 from mapfbench.resultsets import (
     NOT_APPLICABLE,
     Results,
@@ -163,6 +164,8 @@ def _load(results: Results) -> ResultSet:
         return load_results(results)
     except (FileNotFoundError, PairedError):
         raise
+    except ResultsError as exc:
+        raise PairedError(str(exc)) from None
     except Exception as exc:  # unreadable Parquet and the like
         where = (
             str(results)

@@ -9,85 +9,46 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from mapfbench.canvas import (
+    AGENT_COLORS,
+    DYNAMIC,
+    DYNAMIC_EDGE,
+    FREE,
+    GRIDLINE,
+    HEADER,
+    HEADER_PX,
+    MIN_CELL,
+    STATIC,
+    TEXT,
+    WARN,
+    View,
+    agent_color,
+    canvas_size,
+    choose_view,
+    dark,
+    default_cell_size,
+    frame_steps,
+    hex_color,
+    legend_marks,
+    light,
+    rgb,
+)
 from mapfbench.figures import MissingDependencyError
 from mapfbench.replay import Replay
 
 __all__ = [
     "AGENT_COLORS",
+    "MIN_CELL",
     "MissingDependencyError",
+    "View",
+    "canvas_size",
+    "choose_view",
     "default_cell_size",
     "frame_steps",
     "render",
     "render_gif",
     "render_svg",
 ]
-
-AGENT_COLORS = (
-    "#1f77b4",
-    "#d62728",
-    "#2ca02c",
-    "#9467bd",
-    "#17becf",
-    "#e377c2",
-    "#8c564b",
-    "#393b79",
-    "#7b4173",
-    "#637939",
-)
-"""Agent colours, cycled (amber and greys are kept for obstacles and the map)."""
-FREE = "#ffffff"
-STATIC = "#4a4a4a"
-GRIDLINE = "#e4e4e4"
-DYNAMIC = "#f0a030"
-DYNAMIC_EDGE = "#a86400"
-HEADER = "#f3f3f3"
-TEXT = "#202020"
-WARN = "#b00020"
-HEADER_PX = 32
-
-
-def default_cell_size(height: int, width: int, target: int = 420) -> int:
-    """Pixels per cell so that the longer side is about ``target`` (between 3 and 32)."""
-    return int(np.clip(target // max(height, width, 1), 3, 32))
-
-
-def frame_steps(steps: int, frames: int | None = None) -> np.ndarray:
-    """Steps drawn as frames: every step ``0..steps``, or ``frames`` of them evenly spaced
-    (first and last included; never more than ``steps + 1``).
-
-    Raises
-    ------
-    ValueError
-        If ``frames`` is below 1 (or below 2 for a run of more than zero steps).
-    """
-    if frames is None or frames >= steps + 1:
-        return np.arange(steps + 1)
-    if frames < 1 or (frames < 2 and steps > 0):
-        raise ValueError(f"need at least 2 frames to show {steps} steps, got {frames}")
-    # spacing >= 1, so the rounded steps are distinct
-    return np.round(np.linspace(0, steps, frames)).astype(np.int64)
-
-
-def _rgb(color: str) -> tuple[int, int, int]:
-    c = color.lstrip("#")
-    return (int(c[0:2], 16), int(c[2:4], 16), int(c[4:6], 16))
-
-
-def _light(color: str, amount: float = 0.6) -> tuple[int, int, int]:
-    r, g, b = _rgb(color)
-    return tuple(round(v + (255 - v) * amount) for v in (r, g, b))  # type: ignore[return-value]
-
-
-def _dark(color: str, amount: float = 0.4) -> tuple[int, int, int]:
-    return tuple(round(v * (1.0 - amount)) for v in _rgb(color))  # type: ignore[return-value]
-
-
-def _hex(rgb: Sequence[int]) -> str:
-    return "#" + "".join(f"{int(v):02x}" for v in rgb)
-
-
-def _agent_color(i: int) -> str:
-    return AGENT_COLORS[i % len(AGENT_COLORS)]
 
 
 def _title(rep: Replay) -> str:
@@ -103,12 +64,11 @@ def _approx(rep: Replay, t: int) -> bool:
     return rep.approximate_from is not None and t >= rep.approximate_from
 
 
-def _cell_size(rep: Replay, fps: float, cell: int | None) -> int:
-    """Pixels per cell of a drawing of ``rep`` (``cell`` or the default), once ``fps`` is
-    checked."""
+def _view(rep: Replay, fps: float, cell: int | None) -> View:
+    """The view of a drawing of ``rep`` (:func:`choose_view`), once ``fps`` is checked."""
     if fps <= 0:
         raise ValueError(f"fps must be positive, got {fps}")
-    return cell or default_cell_size(*rep.grid.shape)
+    return choose_view(rep, cell)
 
 
 # -- GIF -----------------------------------------------------------------------------------
@@ -151,29 +111,22 @@ def render_gif(
     fps : float
         Frames per second.
     cell : int, optional
-        Pixels per cell (default :func:`default_cell_size`).
+        Pixels per cell, the whole map drawn (default: :func:`mapfbench.canvas.choose_view`,
+        which crops a large map to the robots' region).
     hold : float
         Extra seconds the last frame stays before the loop restarts.
     """
-    cs = _cell_size(rep, fps, cell)
+    view = _view(rep, fps, cell)
+    cs = view.cell
     image, image_draw, image_font = _pillow()
-    h, w = rep.grid.shape
     top = HEADER_PX
     font = _font(image_font, 12)
     label_font = _font(image_font, max(8, int(cs * 0.45)))
-
-    base = image.new("RGB", (w * cs, h * cs + top), FREE)
+    width, height = canvas_size(rep, view)
+    base = image.new("RGB", (width, height), FREE)
     draw = image_draw.Draw(base)
-    draw.rectangle([0, 0, w * cs - 1, top - 1], fill=HEADER)
-    if cs >= 8:
-        for r in range(h + 1):
-            draw.line([0, top + r * cs, w * cs, top + r * cs], fill=GRIDLINE)
-        for c in range(w + 1):
-            draw.line([c * cs, top, c * cs, top + h * cs], fill=GRIDLINE)
-    for r, c in np.argwhere(rep.grid.blocked):
-        x0, y0 = int(c) * cs, top + int(r) * cs
-        draw.rectangle([x0, y0, x0 + cs - 1, y0 + cs - 1], fill=STATIC)
-    draw.text((4, 2), _title(rep), fill=TEXT, font=font)
+    _gif_map(draw, rep, view, font, width)
+    _gif_legend(draw, rep, view, _font(image_font, 11))
 
     palette = _palette(rep.num_agents)
     pal_image = image.new("P", (1, 1))
@@ -182,7 +135,7 @@ def render_gif(
 
     def box(r: int, c: int, inset: float) -> list[int]:
         d = round(cs * inset)
-        x0, y0 = c * cs + d, top + r * cs + d
+        x0, y0 = (c - view.col0) * cs + d, top + (r - view.row0) * cs + d
         return [x0, y0, x0 + cs - 1 - 2 * d, y0 + cs - 1 - 2 * d]
 
     out = []
@@ -195,21 +148,23 @@ def render_gif(
             if not rep.present[t, i]:
                 continue
             for r, c in cells:
-                dr.rectangle(box(int(r), int(c), 0.36), fill=_light(_agent_color(i), 0.45))
+                if view.inside(int(r), int(c)):
+                    dr.rectangle(box(int(r), int(c), 0.36), fill=light(agent_color(i), 0.45))
         for i, (r, c) in enumerate(rep.goals):
-            color = _agent_color(i)
-            fill = _light(color, 0.7) if rep.arrived[t, i] else None
+            color = agent_color(i)
+            fill = light(color, 0.7) if rep.arrived[t, i] else None
             dr.rectangle(box(int(r), int(c), 0.1), outline=color, width=max(1, cs // 9), fill=fill)
         for r, c in rep.dynamic[t]:
-            dr.rectangle(box(int(r), int(c), 0.14), fill=DYNAMIC, outline=DYNAMIC_EDGE)
+            if view.inside(int(r), int(c)):
+                dr.rectangle(box(int(r), int(c), 0.14), fill=DYNAMIC, outline=DYNAMIC_EDGE)
         for i, (r, c) in enumerate(rep.positions[t]):
             if not rep.present[t, i]:
                 continue
-            color = _agent_color(i)
-            dr.ellipse(box(int(r), int(c), 0.12), fill=color, outline=_hex(_dark(color)))
+            color = agent_color(i)
+            dr.ellipse(box(int(r), int(c), 0.12), fill=color, outline=hex_color(dark(color)))
             if cs >= 18:
-                x = int(c) * cs + cs / 2
-                y = top + int(r) * cs + cs / 2
+                x = (int(c) - view.col0) * cs + cs / 2
+                y = top + (int(r) - view.row0) * cs + cs / 2
                 dr.text((x, y), str(i), fill="#ffffff", font=label_font, anchor="mm")
         status = _status(rep, t)
         dr.text((4, 17), status, fill=TEXT, font=font)
@@ -233,14 +188,43 @@ def render_gif(
     return len(out)
 
 
+def _gif_map(draw: Any, rep: Replay, view: View, font: Any, width: int) -> None:
+    """Header, title, grid lines and static obstacles of the view."""
+    cs, top = view.cell, HEADER_PX
+    w, h = view.width * cs, view.height * cs
+    draw.rectangle([0, 0, width - 1, top - 1], fill=HEADER)
+    if cs >= 8:
+        for r in range(view.height + 1):
+            draw.line([0, top + r * cs, w, top + r * cs], fill=GRIDLINE)
+        for c in range(view.width + 1):
+            draw.line([c * cs, top, c * cs, top + h], fill=GRIDLINE)
+    blocked = rep.grid.blocked[
+        view.row0 : view.row0 + view.height, view.col0 : view.col0 + view.width
+    ]
+    for r, c in np.argwhere(blocked):
+        x0, y0 = int(c) * cs, top + int(r) * cs
+        draw.rectangle([x0, y0, x0 + cs - 1, y0 + cs - 1], fill=STATIC)
+    draw.text((4, 2), _title(rep), fill=TEXT, font=font)
+
+
+def _gif_legend(draw: Any, rep: Replay, view: View, font: Any) -> None:
+    """The legend below the map (see :func:`legend_marks`)."""
+    for kind, xy, fill, edge, text in legend_marks(rep, view):
+        if kind == "text":
+            draw.text(xy[:2], text, fill=TEXT, font=font)
+        else:
+            shape = draw.ellipse if kind == "disc" else draw.rectangle
+            shape(xy, fill=fill, outline=edge, width=2 if fill is None else 1)
+
+
 def _palette(n_agents: int) -> list[tuple[int, int, int]]:
     """Every colour a frame uses, plus a grey ramp for antialiased text."""
-    colors = [_rgb(c) for c in (FREE, STATIC, GRIDLINE, DYNAMIC, DYNAMIC_EDGE, HEADER, TEXT, WARN)]
+    colors = [rgb(c) for c in (FREE, STATIC, GRIDLINE, DYNAMIC, DYNAMIC_EDGE, HEADER, TEXT, WARN)]
     colors.append((255, 255, 255))
     for c in AGENT_COLORS[: max(1, min(n_agents, len(AGENT_COLORS)))]:
-        colors += [_rgb(c), _light(c, 0.45), _light(c, 0.7), _dark(c)]
+        colors += [rgb(c), light(c, 0.45), light(c, 0.7), dark(c)]
     colors += [(v, v, v) for v in range(0, 256, 17)]
-    colors += [_light(WARN, a) for a in (0.3, 0.6)]
+    colors += [light(WARN, a) for a in (0.3, 0.6)]
     return colors[:256]
 
 
@@ -296,13 +280,16 @@ def render_svg(
     (``disappear``) fades at its arrival frame. The root element carries ``data-frames``
     and ``data-steps``. Parameters as for :func:`render_gif`.
     """
-    cs = _cell_size(rep, fps, cell)
+    view = _view(rep, fps, cell)
     steps = frame_steps(rep.steps, frames)
     n = len(steps)
     times, dur = _key_times(n, fps, hold)
-    out = _svg_map(rep, cs, n)
+    out = _svg_map(rep, view, n)
+    cs = view.cell
     out += _svg_guidance(rep, cs, steps, times, dur)
     out += _svg_entities(rep, cs, steps, times, dur)
+    out.append("</svg>")  # the map's viewport
+    out += _svg_legend(rep, view)
     # The step counter: one text per frame, each shown during its frame.
     for k, t in enumerate(steps):
         vis = ["1" if q == k else "0" for q in range(n)]
@@ -318,6 +305,25 @@ def render_svg(
     return n
 
 
+def _svg_legend(rep: Replay, view: View) -> list[str]:
+    """The legend below the map (see :func:`legend_marks`)."""
+    out = ['<g class="legend" font-size="11">']
+    for kind, (x0, y0, x1, y1), fill, edge, text in legend_marks(rep, view):
+        paint = f'fill="{fill or "none"}" stroke="{edge or "none"}"'
+        if kind == "text":
+            out.append(f'<text x="{x0}" y="{y0 + 11}" fill="{TEXT}">{escape(text)}</text>')
+        elif kind == "disc":
+            r = (x1 - x0) / 2
+            out.append(f'<circle cx="{_fmt(x0 + r)}" cy="{_fmt(y0 + r)}" r="{_fmt(r)}" {paint}/>')
+        else:
+            stroke = ' stroke-width="2"' if fill is None else ""
+            out.append(
+                f'<rect x="{x0}" y="{y0}" width="{x1 - x0}" height="{y1 - y0}" {paint}{stroke}/>'
+            )
+    out.append("</g>")
+    return out
+
+
 def _glide(
     attrs: tuple[str, str],
     xs: Sequence[float],
@@ -329,40 +335,46 @@ def _glide(
     return _linear(attrs[0], xs, times, dur) + _linear(attrs[1], ys, times, dur)
 
 
-def _svg_map(rep: Replay, cs: int, n: int) -> list[str]:
-    """The SVG root element and what never moves: header, title, grid, static obstacles."""
-    h, w = rep.grid.shape
-    top = HEADER_PX
+def _svg_map(rep: Replay, view: View, n: int) -> list[str]:
+    """The SVG root element, the header and title, and the map's viewport (an inner
+    ``svg`` whose ``viewBox`` is the view, in map pixels) with what never moves: grid and
+    static obstacles. The caller closes the viewport."""
+    cs, top = view.cell, HEADER_PX
+    width, height = canvas_size(rep, view)
+    vx, vy, vw, vh = view.col0 * cs, view.row0 * cs, view.width * cs, view.height * cs
     out: list[str] = []
     add = out.append
     add(
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{w * cs}" height="{h * cs + top}" '
-        f'viewBox="0 0 {w * cs} {h * cs + top}" data-frames="{n}" data-steps="{rep.steps}" '
-        'font-family="sans-serif" font-size="12">'
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+        f'viewBox="0 0 {width} {height}" data-frames="{n}" data-steps="{rep.steps}" '
+        f'data-cell="{cs}" font-family="sans-serif" font-size="12">'
     )
     add(f"<title>{escape(_title(rep))}</title>")
-    add(f'<rect width="{w * cs}" height="{h * cs + top}" fill="{FREE}"/>')
-    add(f'<rect width="{w * cs}" height="{top}" fill="{HEADER}"/>')
+    add(f'<rect width="{width}" height="{height}" fill="{FREE}"/>')
+    add(f'<rect width="{width}" height="{top}" fill="{HEADER}"/>')
     add(f'<text x="4" y="13" fill="{TEXT}">{escape(_title(rep))}</text>')
+    add(
+        f'<svg class="map" x="0" y="{top}" width="{vw}" height="{vh}" '
+        f'viewBox="{vx} {vy} {vw} {vh}">'
+    )
     if cs >= 8:
         add(
-            f'<defs><pattern id="grid" width="{cs}" height="{cs}" patternUnits="userSpaceOnUse" '
-            f'y="{top}"><path d="M {cs} 0 L 0 0 0 {cs}" fill="none" stroke="{GRIDLINE}"/>'
-            "</pattern></defs>"
+            f'<defs><pattern id="grid" width="{cs}" height="{cs}" patternUnits="userSpaceOnUse">'
+            f'<path d="M {cs} 0 L 0 0 0 {cs}" fill="none" stroke="{GRIDLINE}"/></pattern></defs>'
         )
-        add(f'<rect y="{top}" width="{w * cs}" height="{h * cs}" fill="url(#grid)"/>')
+        add(f'<rect x="{vx}" y="{vy}" width="{vw}" height="{vh}" fill="url(#grid)"/>')
     # Static obstacles as horizontal runs: one rect per run instead of one per cell.
     add(f'<g fill="{STATIC}">')
-    for r in range(h):
+    c_end = view.col0 + view.width
+    for r in range(view.row0, view.row0 + view.height):
         row = rep.grid.blocked[r]
-        c = 0
-        while c < w:
+        c = view.col0
+        while c < c_end:
             if row[c]:
                 c0 = c
-                while c < w and row[c]:
+                while c < c_end and row[c]:
                     c += 1
-                x, y, span = c0 * cs, top + r * cs, (c - c0) * cs
-                add(f'<rect x="{x}" y="{y}" width="{span}" height="{cs}"/>')
+                add(f'<rect x="{c0 * cs}" y="{r * cs}" width="{(c - c0) * cs}" height="{cs}"/>')
             else:
                 c += 1
     add("</g>")
@@ -376,7 +388,6 @@ def _svg_guidance(
     out: list[str] = []
     if rep.guidance is None:
         return out
-    top = HEADER_PX
     for i in range(rep.num_agents):
         per_frame = [
             {(int(r), int(c)) for r, c in rep.guidance_cells(int(t))[i]}
@@ -384,13 +395,13 @@ def _svg_guidance(
             else set()
             for t in steps
         ]
-        color = _hex(_light(_agent_color(i), 0.45))
+        color = hex_color(light(agent_color(i), 0.45))
         d = cs * 0.36
         for r, c in sorted(set().union(*per_frame)):
             vis = ["1" if (r, c) in f else "0" for f in per_frame]
             anim = _discrete("opacity", vis, times, dur)
             out.append(
-                f'<rect x="{_fmt(c * cs + d)}" y="{_fmt(top + r * cs + d)}" '
+                f'<rect x="{_fmt(c * cs + d)}" y="{_fmt(r * cs + d)}" '
                 f'width="{_fmt(cs - 2 * d)}" height="{_fmt(cs - 2 * d)}" fill="{color}" '
                 f'opacity="{vis[0]}">{anim}</rect>'
             )
@@ -401,17 +412,16 @@ def _svg_entities(
     rep: Replay, cs: int, steps: np.ndarray, times: Sequence[float], dur: float
 ) -> list[str]:
     """Goals (filled once reached), dynamic obstacles and agents, animated over ``steps``."""
-    top = HEADER_PX
     out: list[str] = []
     add = out.append
     d = cs * 0.1
     side = _fmt(cs - 2 * d)
     for i, (r, c) in enumerate(rep.goals):
-        color = _agent_color(i)
+        color = agent_color(i)
         fills = ["1" if rep.arrived[int(t), i] else "0" for t in steps]
         add(
-            f'<rect x="{_fmt(c * cs + d)}" y="{_fmt(top + r * cs + d)}" width="{side}" '
-            f'height="{side}" fill="{_hex(_light(color, 0.7))}" fill-opacity="{fills[0]}" '
+            f'<rect x="{_fmt(c * cs + d)}" y="{_fmt(r * cs + d)}" width="{side}" '
+            f'height="{side}" fill="{hex_color(light(color, 0.7))}" fill-opacity="{fills[0]}" '
             f'stroke="{color}" stroke-width="{max(1, cs // 9)}">'
             f"{_discrete('fill-opacity', fills, times, dur)}</rect>"
         )
@@ -420,7 +430,7 @@ def _svg_entities(
     side = _fmt(cs - 2 * d)
     for j in range(rep.dynamic.shape[1]):
         xs = [float(rep.dynamic[int(t), j, 1] * cs + d) for t in steps]
-        ys = [float(top + rep.dynamic[int(t), j, 0] * cs + d) for t in steps]
+        ys = [float(rep.dynamic[int(t), j, 0] * cs + d) for t in steps]
         add(
             f'<rect class="obstacle" x="{_fmt(xs[0])}" y="{_fmt(ys[0])}" width="{side}" '
             f'height="{side}" fill="{DYNAMIC}" stroke="{DYNAMIC_EDGE}">'
@@ -429,9 +439,9 @@ def _svg_entities(
 
     rad = cs * 0.38
     for i in range(rep.num_agents):
-        color = _agent_color(i)
+        color = agent_color(i)
         xs = [float(rep.positions[int(t), i, 1] * cs + cs / 2) for t in steps]
-        ys = [float(top + rep.positions[int(t), i, 0] * cs + cs / 2) for t in steps]
+        ys = [float(rep.positions[int(t), i, 0] * cs + cs / 2) for t in steps]
         vis = ["1" if rep.present[int(t), i] else "0" for t in steps]
         label = ""
         if cs >= 18:
@@ -444,7 +454,7 @@ def _svg_entities(
             f'<g class="agent" data-agent="{i}" opacity="{vis[0]}">'
             f"{_discrete('opacity', vis, times, dur)}"
             f'<circle cx="{_fmt(xs[0])}" cy="{_fmt(ys[0])}" r="{_fmt(rad)}" fill="{color}" '
-            f'stroke="{_hex(_dark(color))}">'
+            f'stroke="{hex_color(dark(color))}">'
             f"{_glide(('cx', 'cy'), xs, ys, times, dur)}</circle>{label}</g>"
         )
     return out

@@ -30,6 +30,7 @@ __all__ = [
     "METRICS",
     "FigureImage",
     "Metric",
+    "ReportFigure",
     "ReportOutput",
     "ResultSet",
     "Source",
@@ -64,13 +65,49 @@ class Metric:
     lower_is_better: bool = True
     fmt: str = "{:.2f}"
     std_fmt: str = "{:.2f}"
+    averaged: str = ""
+    """What a cell of the metric's table is the mean of, and what its n counts."""
 
 
+_OVER_ROBOTS = (
+    "Mean (std) over the robots that reached their goal (successful robots only, as the "
+    "paper; those of failed runs included); n = those robots."
+)
 METRICS = (
-    Metric("success_rate", "Success rate", "runs", "success", False, "{:.1%}", ""),
-    Metric("moving_cost", "Moving cost", "agents", "moving_cost"),
-    Metric("detour_pct", "Detour percentage", "agents", "detour_pct", True, "{:.1f}%", "{:.0f}"),
-    Metric("flowtime", "Flowtime", "runs", "flowtime", True, "{:.1f}", "{:.1f}"),
+    Metric(
+        "success_rate",
+        "Success rate",
+        "runs",
+        "success",
+        False,
+        "{:.1%}",
+        "",
+        "The share of runs in which every robot reached its goal (a timeout or error is a "
+        "failure; not_applicable runs are left out); cells: rate (successes/runs).",
+    ),
+    Metric("moving_cost", "Moving cost", "agents", "moving_cost", averaged=_OVER_ROBOTS),
+    Metric(
+        "detour_pct",
+        "Detour percentage",
+        "agents",
+        "detour_pct",
+        True,
+        "{:.1f}%",
+        "{:.0f}",
+        _OVER_ROBOTS,
+    ),
+    Metric(
+        "flowtime",
+        "Flowtime",
+        "runs",
+        "flowtime",
+        True,
+        "{:.1f}",
+        "{:.1f}",
+        "Mean (std) over the runs that recorded one, failed runs included (a robot that did "
+        "not arrive counts the step limit; a run that ended without one, an error, timeout or "
+        "invalid plan, is left out); n = those runs.",
+    ),
     Metric(
         "step_time_ms",
         "Computing time (ms per agent-step)",
@@ -79,36 +116,53 @@ METRICS = (
         True,
         "{:.3f}",
         "{:.3f}",
+        "Mean (std) over the runs of the per-run mean decision time per agent-step (policies "
+        "only); n = those runs.",
     ),
-    Metric("plan_time_s", "Planning time (s)", "runs", "plan_time_s", True, "{:.3f}", "{:.3f}"),
+    Metric(
+        "plan_time_s",
+        "Planning time (s)",
+        "runs",
+        "plan_time_s",
+        True,
+        "{:.3f}",
+        "{:.3f}",
+        "Mean (std) over the runs that recorded one; n = those runs.",
+    ),
 )
+
+SUMMARY_COLUMNS = ("scenario", "solver", "metric", "mean", "std", "n", "runs", "successes")
+"""Columns of :func:`summarize`: ``n`` values averaged; ``runs`` and ``successes`` of the
+group (the same on each of its rows)."""
 
 
 # -- tables --------------------------------------------------------------------------------
 
 
 def summarize(results: Results) -> pd.DataFrame:
-    """Long table: one row per (scenario, solver, metric) with ``mean``, ``std``, ``n``.
+    """Long table: one row per (scenario, solver, metric), columns :data:`SUMMARY_COLUMNS`.
 
     ``results`` is a results directory, several of them (see
     :func:`mapfbench.resultsets.load_results`) or a :class:`~mapfbench.resultsets.ResultSet`.
     Success rate counts every run of the group (a timeout or error is a failure;
     ``not_applicable`` runs are left out); the other metrics use the runs (or the agents)
     that have the value: moving cost and detour over agents that reached their goal, as the
-    paper does ("calculated by only considering the successful cases"). Standard deviations
-    are population ones (ddof 0).
+    paper does ("calculated by only considering the successful cases"). ``n`` is the number
+    of values averaged; ``runs`` and ``successes`` count the group's runs. Standard
+    deviations are population ones (ddof 0).
     """
     rs = load_results(results)
     runs, agents = rs.runs, rs.agents
     rows = []
     if runs.empty:
-        return pd.DataFrame(columns=["scenario", "solver", "metric", "mean", "std", "n"])
+        return pd.DataFrame(columns=list(SUMMARY_COLUMNS))
     runs = applicable(runs)
     order = {s: i for i, s in enumerate(dict.fromkeys(runs["scenario"]))}
     for (scenario, solver), grp in runs.groupby(["scenario", "solver"], sort=False):
         agrp = run_agents(agents, scenario, solver)
         if not agrp.empty and "reached" in agrp:
             agrp = agrp[agrp["reached"].astype(bool)]
+        ok = success_values(grp["success"]) if "success" in grp else np.zeros(len(grp))
         for m in METRICS:
             src = grp if m.source == "runs" else agrp
             if m.column not in src:
@@ -125,22 +179,33 @@ def summarize(results: Results) -> pd.DataFrame:
                     "mean": float(values.mean()) if len(values) else math.nan,
                     "std": float(values.std(ddof=0)) if len(values) else math.nan,
                     "n": len(values),
+                    "runs": len(grp),
+                    "successes": int(ok.sum()),
                     "_order": order[scenario],
                 }
             )
     if not rows:
-        return pd.DataFrame(columns=["scenario", "solver", "metric", "mean", "std", "n"])
+        return pd.DataFrame(columns=list(SUMMARY_COLUMNS))
     out = pd.DataFrame(rows).sort_values(["_order"], kind="stable").drop(columns="_order")
     return out.reset_index(drop=True)
 
 
-def _cell_text(m: Metric, mean: float, std: float) -> str:
-    if math.isnan(mean):
-        return MISSING
-    text = m.fmt.format(mean)
-    if m.std_fmt and not math.isnan(std):
+def _mean_text(m: Metric, mean: float) -> str:
+    return MISSING if math.isnan(mean) else m.fmt.format(mean)
+
+
+def _cell_text(m: Metric, cell: pd.Series) -> str:
+    """``mean (std) n=K``; no std for one value; success rates ``rate (successes/runs)``."""
+    mean, std, n = float(cell["mean"]), float(cell["std"]), int(cell["n"])
+    text = _mean_text(m, mean)
+    if text == MISSING:
+        return text
+    if m.key == "success_rate":
+        successes = int(cell["successes"]) if "successes" in cell else round(mean * n)
+        return f"{text} ({successes}/{n})"
+    if m.std_fmt and not math.isnan(std) and n > 1:
         text += f" ({m.std_fmt.format(std)})"
-    return text
+    return f"{text} n={n}"
 
 
 @dataclass(frozen=True)
@@ -152,11 +217,33 @@ class _Table:
     has no runs."""
 
 
+def _best(m: Metric, cells: pd.DataFrame, rates: pd.Series) -> set[str]:
+    """The solvers of one row shown in bold.
+
+    The best mean, as displayed (every tie), among the solvers that compete: for success
+    rate all of them, for the other metrics those with the row's highest success rate, so
+    the costs of a solver that solved fewer instances are never the "best". Nothing when
+    fewer than two compete or all of them show the same value.
+    """
+    means = cells["mean"].dropna()
+    if m.key != "success_rate" and not rates.empty:
+        top = rates.max()
+        means = means[[s in rates.index and rates[s] == top for s in means.index]]
+    if len(means) < 2:
+        return set()
+    target = means.min() if m.lower_is_better else means.max()
+    shown = {str(s): _mean_text(m, float(v)) for s, v in means.items()}
+    if len(set(shown.values())) == 1:
+        return set()  # all equal: nothing stands out
+    return {s for s, t in shown.items() if t == _mean_text(m, float(target))}
+
+
 def _tables(summary: pd.DataFrame) -> Iterator[_Table]:
-    """Per metric with any value: rows scenarios, columns solvers, the best mean marked
-    (every tie; nothing when all are equal or only one solver has a value)."""
+    """Per metric with any value: rows scenarios, columns solvers, the best marked (see
+    :func:`_best`)."""
     solvers = list(dict.fromkeys(summary["solver"]))
     scenarios = list(dict.fromkeys(summary["scenario"]))
+    success = summary[summary["metric"] == "success_rate"]
     for m in METRICS:
         sub = summary[summary["metric"] == m.key]
         if sub.empty or sub["mean"].isna().all():
@@ -164,19 +251,12 @@ def _tables(summary: pd.DataFrame) -> Iterator[_Table]:
         rows = []
         for sc in scenarios:
             cells = sub[sub["scenario"] == sc].set_index("solver")
-            means = cells["mean"].dropna()
-            best = None
-            if len(means) > 1:
-                best = means.idxmin() if m.lower_is_better else means.idxmax()
-                if (means == means[best]).sum() == len(means):
-                    best = None  # all equal: nothing stands out
+            rates = success[success["scenario"] == sc].set_index("solver")["mean"].dropna()
+            best = _best(m, cells, rates)
             row: list[tuple[str, bool] | None] = []
             for s in solvers:
                 if s in cells.index:
-                    mean, std = float(cells.at[s, "mean"]), float(cells.at[s, "std"])
-                    tie = best is not None and not math.isnan(mean) and mean == means[best]
-                    text = _cell_text(m, mean, std)
-                    row.append((text, tie and text != MISSING))
+                    row.append((_cell_text(m, cells.loc[s]), s in best))
                 else:
                     row.append(None)
             rows.append((sc, row))
@@ -184,12 +264,13 @@ def _tables(summary: pd.DataFrame) -> Iterator[_Table]:
 
 
 def format_markdown(summary: pd.DataFrame) -> str:
-    """One table per metric: rows scenarios, columns solvers, "mean (std)", best in bold."""
+    """One table per metric: rows scenarios, columns solvers, "mean (std) n=K", best in bold
+    (see :data:`LEGEND`), what is averaged stated under each heading."""
     if summary.empty:
         return "No runs.\n"
     out = io.StringIO()
     for table in _tables(summary):
-        out.write(f"### {table.metric.title}\n\n")
+        out.write(f"### {table.metric.title}\n\n{table.metric.averaged}\n\n")
         out.write("| scenario | " + " | ".join(table.solvers) + " |\n")
         out.write("|---|" + "---|" * len(table.solvers) + "\n")
         for sc, row in table.rows:
@@ -216,21 +297,36 @@ class FigureImage:
     title: str
     png: bytes
     scenarios: tuple[str, ...]
+    caption: str = ""
+    """What the marks mean."""
+
+
+@dataclass(frozen=True)
+class ReportFigure:
+    """One matplotlib figure of a report (see :func:`make_figures`)."""
+
+    name: str
+    """File stem, for example ``multi-robot-1``."""
+    title: str
+    scenarios: tuple[str, ...]
+    caption: str
+    """What the marks mean (:data:`mapfbench.figures.MULTI_CAPTION` or ``SINGLE_CAPTION``)."""
+    figure: Any
+    """The ``matplotlib.figure.Figure``."""
 
 
 def _chunks(items: list[str], size: int) -> list[list[str]]:
     return [items[i : i + size] for i in range(0, len(items), size)]
 
 
-def make_figures(
-    results: Results,
-) -> list[tuple[str, str, tuple[str, ...], Any]]:
-    """The report's matplotlib figures as ``(name, title, scenarios, Figure)``.
+def make_figures(results: Results) -> list[ReportFigure]:
+    """The report's matplotlib figures.
 
     Multi-robot scenarios (more than one robot) in groups of :data:`MULTI_PER_FIGURE`
     (:func:`mapfbench.figures.multi_robot_figure`), then the single-robot ones in groups of
-    :data:`SINGLE_PER_FIGURE` (:func:`mapfbench.figures.single_robot_figure`). Colours are
-    fixed per solver across figures.
+    :data:`SINGLE_PER_FIGURE` (:func:`mapfbench.figures.single_robot_figure`). Every figure
+    shows the solvers in the tables' order, each with its colour
+    (:func:`mapfbench.figures.solver_colors` of all the report's solvers).
 
     Raises
     ------
@@ -253,21 +349,26 @@ def make_figures(
         ("multi-robot", multi, MULTI_PER_FIGURE, fg.multi_robot_figure, MULTI_TITLE),
         ("single-robot", single, SINGLE_PER_FIGURE, fg.single_robot_figure, SINGLE_TITLE),
     )
+    captions = {"multi-robot": fg.MULTI_CAPTION, "single-robot": fg.SINGLE_CAPTION}
     out = []
     for stem, names, size, draw, title in kinds:
         for k, group in enumerate(_chunks(names, size), 1):
             fig = draw(runs, agents, group, colors)
-            out.append((f"{stem}-{k}", title + ", ".join(group), tuple(group), fig))
+            out.append(
+                ReportFigure(
+                    f"{stem}-{k}", title + ", ".join(group), tuple(group), captions[stem], fig
+                )
+            )
     return out
 
 
 def draw_figures(results: Results, *, dpi: int = 110) -> list[FigureImage]:
     """:func:`make_figures` rendered to PNG bytes."""
     out = []
-    for name, title, scenarios, fig in make_figures(results):
+    for f in make_figures(results):
         buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi)
-        out.append(FigureImage(name, title, buf.getvalue(), scenarios))
+        f.figure.savefig(buf, format="png", dpi=dpi)
+        out.append(FigureImage(f.name, f.title, buf.getvalue(), f.scenarios, f.caption))
     return out
 
 
@@ -294,16 +395,23 @@ def _source_line(src: Source) -> str:
 
 
 LEGEND = (
-    "Cells are mean (std) over the instances of each scenario; moving cost and detour count "
-    "only robots that reached their goal (as the paper does); the best value of each row is "
-    "in bold."
+    "How to read the tables: a cell is the mean (std) over the instances of a scenario and "
+    "n, the number of values averaged (under each heading: what is averaged); std is the "
+    "population standard deviation (ddof 0), not shown for n=1; success rates show "
+    "(successes/runs). Bold: the best value of a row; for every metric but success rate only "
+    "among the solvers with the row's highest success rate, so the costs of a solver that "
+    "solved fewer instances are never bold (nor anything where fewer than two solvers "
+    "compete or all show the same value). A blank cell: the solver has no runs in that "
+    "scenario (not in the suite, or not applicable, such as a planner facing dynamic "
+    "obstacles); —: it has runs but no value (no robot reached its goal, or the solver does "
+    "not record it, such as a planner's time per step)."
 )
 
 
 def _markdown_document(
     summary: pd.DataFrame,
     sources: Sequence[Source],
-    figures: Sequence[tuple[str, str]] | None,
+    figures: Sequence[tuple[str, str, str]] | None,
     notes: Sequence[str],
 ) -> str:
     out = io.StringIO()
@@ -318,8 +426,8 @@ def _markdown_document(
         out.write("## Figures\n\n")
         for note in notes:
             out.write(f"> {note}\n\n")
-        for title, link in figures or []:
-            out.write(f"![{title}]({link})\n\n")
+        for title, link, caption in figures or []:
+            out.write(f"![{title}]({link})\n\n*{title}.* {caption}\n\n")
     return out.getvalue()
 
 
@@ -331,7 +439,7 @@ th,td{border:1px solid #ccc;padding:3px 9px;text-align:right;font-variant-numeri
 th{background:#f2f2f2} td:first-child,th:first-child{text-align:left}
 .note{background:#fff4e5;border-left:4px solid #f0a030;padding:0.5em 1em}
 figure{margin:1em 0} img{max-width:100%} figcaption{color:#555;font-size:0.9em}
-.src{font-size:0.9em;color:#444}
+.src{font-size:0.9em;color:#444} .avg{font-size:0.9em;color:#444;margin:0}
 """
 
 
@@ -343,8 +451,8 @@ def format_html(
     notes: Sequence[str] = (),
     title: str = "mapfbench report",
 ) -> str:
-    """One self-contained HTML page: sources, the tables (best in bold) and the figures
-    embedded as PNG data URIs."""
+    """One self-contained HTML page: sources, the legend, the tables (best in bold, what is
+    averaged under each heading) and the figures embedded as PNG data URIs, captioned."""
     esc = html.escape
     out = io.StringIO()
     out.write('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">\n')
@@ -359,7 +467,10 @@ def format_html(
     if summary.empty:
         out.write("<p>No runs.</p>\n")
     for table in _tables(summary):
-        out.write(f"<h3>{esc(table.metric.title)}</h3>\n<table>\n<tr><th>scenario</th>")
+        out.write(f"<h3>{esc(table.metric.title)}</h3>\n")
+        out.write(
+            f'<p class="avg">{esc(table.metric.averaged)}</p>\n<table>\n<tr><th>scenario</th>'
+        )
         out.write("".join(f"<th>{esc(s)}</th>" for s in table.solvers) + "</tr>\n")
         for sc, row in table.rows:
             out.write(f"<tr><td>{esc(sc)}</td>")
@@ -380,7 +491,7 @@ def format_html(
             data = base64.b64encode(f.png).decode("ascii")
             out.write(
                 f'<figure><img alt="{esc(f.title)}" src="data:image/png;base64,{data}">'
-                f"<figcaption>{esc(f.title)}</figcaption></figure>\n"
+                f"<figcaption><b>{esc(f.title)}.</b> {esc(f.caption)}</figcaption></figure>\n"
             )
     out.write("</body></html>\n")
     return out.getvalue()
@@ -419,6 +530,9 @@ def build_report(
         On an unknown format.
     FileNotFoundError
         If a directory holds no results.
+    mapfbench.results.ResultsError
+        If a results file does not read, or a directory has no ``agents.parquet`` or no
+        runs (:func:`mapfbench.resultsets.read_directory`).
     """
     from mapfbench.figures import MissingDependencyError
 
@@ -454,7 +568,10 @@ def build_report(
         links = None
         if images is not None and fig_dir is not None:
             base = out_path.parent if out_path is not None else None
-            links = [(img.title, _relative(fig_dir / f"{img.name}.png", base)) for img in images]
+            links = [
+                (img.title, _relative(fig_dir / f"{img.name}.png", base), img.caption)
+                for img in images
+            ]
         text = _markdown_document(summary, rs.sources, links, notes)
     return ReportOutput(text, tuple(files), tuple(notes))
 

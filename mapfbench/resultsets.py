@@ -11,8 +11,17 @@ from typing import Any, TypeAlias
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
-from mapfbench.results import RUN_KEY, RUNS_FILE, read_metadata, read_results
+from mapfbench.results import (
+    AGENTS_FILE,
+    RUN_KEY,
+    RUNS_FILE,
+    ResultsError,
+    read_metadata,
+    read_results,
+)
 
 __all__ = [
     "NOT_APPLICABLE",
@@ -24,6 +33,7 @@ __all__ = [
     "directory_metadata",
     "load_results",
     "natural_key",
+    "read_directory",
     "run_agents",
     "scenario_rank",
     "success_values",
@@ -76,6 +86,43 @@ def cannot_read(where: str, exc: BaseException) -> str:
     return f"{where}: cannot read results: {type(exc).__name__}: {exc}"
 
 
+def read_directory(directory: str | Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``(runs, agents)`` of one results directory that has something to analyse.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the directory holds no results.
+    mapfbench.results.ResultsError
+        If a file does not read (see :func:`mapfbench.results.read_results`), if
+        ``runs.parquet`` has no ``agents.parquet`` beside it (the runner always writes both),
+        or if it holds no runs.
+    """
+    d = Path(directory)
+    try:
+        runs, agents = read_results(d)
+    except ResultsError:
+        if _row_count(d / RUNS_FILE) == 0:  # an empty table lacks columns: say what it is
+            raise ResultsError(f"{d}: no runs in {RUNS_FILE} (zero rows)") from None
+        raise
+    if (d / RUNS_FILE).exists() and not (d / AGENTS_FILE).exists():
+        raise ResultsError(
+            f"{d}: {RUNS_FILE} without {AGENTS_FILE} beside it (copy both files of a results "
+            "directory)"
+        )
+    if runs.empty:
+        raise ResultsError(f"{d}: no runs in {RUNS_FILE} (zero rows)")
+    return runs, agents
+
+
+def _row_count(path: Path) -> int | None:
+    """Rows of a Parquet file by its footer (None where it does not read)."""
+    try:
+        return int(pq.read_metadata(path).num_rows)
+    except (OSError, ValueError, pa.ArrowException):
+        return None
+
+
 def load_results(directories: Results) -> ResultSet:
     """Read and combine results directories (for example a baseline and a new solver's run).
 
@@ -89,6 +136,9 @@ def load_results(directories: Results) -> ResultSet:
     ------
     FileNotFoundError
         If no directory is given or a directory holds no results.
+    mapfbench.results.ResultsError
+        If a directory's results do not read, lack ``agents.parquet`` or hold no runs
+        (:func:`read_directory`).
 
     Examples
     --------
@@ -105,7 +155,7 @@ def load_results(directories: Results) -> ResultSet:
     )
     if not dirs:
         raise FileNotFoundError("no results directory given")
-    loaded = [(d, *read_results(d)) for d in dirs]
+    loaded = [(d, *read_directory(d)) for d in dirs]
     renames = _clash_labels(dirs, [runs for _, runs, _ in loaded])
     runs_out, agents_out, sources = [], [], []
     for (d, runs, agents), renamed in zip(loaded, renames, strict=True):

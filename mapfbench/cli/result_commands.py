@@ -47,13 +47,19 @@ def report(
     """Paper-style tables and figures of one or more results directories.
 
     Tables: rows scenarios, columns solvers, cells mean (std) of moving cost, detour
-    percentage, flowtime and computing time, and success rates; the best value of each row in
-    bold. Figures (needs matplotlib: pip install 'mapfbench[plot]'): for multi-robot
-    scenarios robots reached versus time step and flowtime histograms (the paper's
-    multi-robot figure); for single-robot scenarios moving-cost distributions. HTML embeds
+    percentage, flowtime and computing time with n, the values averaged, and success rates
+    (successes/runs); the best value of each row in bold, costs only among the solvers with
+    the row's highest success rate. Figures (needs matplotlib: pip install
+    'mapfbench[plot]'), captioned: for multi-robot scenarios robots reached versus time step
+    and flowtimes (histograms from 5 runs a solver, else points: the paper's multi-robot
+    figure); for single-robot scenarios moving-cost distributions (boxes from 5 robots,
+    else points); a solver keeps its colour in every figure. HTML embeds
     the figures in one self-contained file; markdown written with --out links PNG files
     beside it. Several directories combine (a baseline and a new solver's run); a run held
     by two of them shows its solver as SOLVER@DIRNAME.
+
+    Exit status: 0 report written, 1 unusable input (no results, an unreadable file, a
+    runs.parquet without agents.parquet or without runs).
 
     \b
     Examples:
@@ -68,7 +74,7 @@ def report(
         result = build_report(
             list(directories), fmt, out=out, figures_dir=figures_dir, figures=not no_figures
         )
-    except (FileNotFoundError, OSError, ValueError) as exc:
+    except (OSError, ValueError, MapfbenchError) as exc:
         raise click.ClickException(str(exc)) from None
     for note in result.notes:
         click.echo(f"warning: {note}", err=True)
@@ -122,7 +128,8 @@ def compare(
     listed as new. With --per-run every matched run is also judged on its own.
 
     Exit status: 0 no regression, 1 a regression or a missing run, 2 unusable input (no
-    results, a bad --metric, or runs of other instances: regenerate the baseline).
+    results, an unreadable file, a runs.parquet without agents.parquet or without runs, a
+    bad --metric, or runs of other instances: regenerate the baseline).
 
     \b
     Examples:
@@ -204,8 +211,9 @@ def paired(
     only. A and B may come from different directories; a label is as in the results or a
     bare solver name where that is unique.
 
-    Exit status: 0 table written, 2 unusable input (no results, an unknown solver or
-    metric, or pairs made on different instances).
+    Exit status: 0 table written, 2 unusable input (no results, an unreadable file, a
+    runs.parquet without agents.parquet or without runs, an unknown solver or metric, or
+    pairs made on different instances).
 
     \b
     Examples:
@@ -263,7 +271,13 @@ def paired(
     show_default=True,
     help="Frames per second.",
 )
-@click.option("--cell", type=click.IntRange(min=2), default=None, help="Pixels per cell.")
+@click.option(
+    "--cell",
+    type=click.IntRange(min=2),
+    default=None,
+    help="Pixels per cell, the whole map [default: the map at 8 to 32 px per cell; a large "
+    "map cropped to the robots' region].",
+)
 @click.option(
     "--hold",
     type=click.FloatRange(min=0),
@@ -311,6 +325,7 @@ def render(
       mapfbench render results/multi --scenario random-64 --instance 3 --solver g2rl \\
           --out run.svg --frames 50 --fps 10
     """
+    from mapfbench.canvas import canvas_size, choose_view
     from mapfbench.figures import MissingDependencyError
     from mapfbench.render import render as draw
     from mapfbench.replay import ReplayError, load_replay
@@ -330,4 +345,9 @@ def render(
         n = draw(rep, out, frames=frames, fps=fps, cell=cell, hold=hold)
     except MissingDependencyError as exc:
         raise click.ClickException(str(exc)) from None
-    click.echo(f"wrote {out} ({n} frames, {rep.steps} steps, obstacles from {rep.source})")
+    view = choose_view(rep, cell)
+    width, height = canvas_size(rep, view)
+    click.echo(
+        f"wrote {out} ({width}x{height} px, {view.describe(rep.grid.shape)}; {n} frames, "
+        f"{rep.steps} steps, obstacles from {rep.source})"
+    )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import sys
 import xml.etree.ElementTree as ET
@@ -12,11 +13,14 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
+from mapfbench.canvas import HEADER_PX, MIN_CELL, View, canvas_size, choose_view
 from mapfbench.cli import main
 from mapfbench.figures import MissingDependencyError
+from mapfbench.grid import Grid
 from mapfbench.render import frame_steps, render_gif, render_svg
 from mapfbench.replay import (
     GUIDANCE_STAT,
+    Replay,
     ReplayError,
     decode_guidance,
     encode_guidance,
@@ -226,7 +230,8 @@ def test_cli_render_writes_the_file_and_reports_frames(smoke, tmp_path):
     args += ["--solver", "local-replanning", "--frames", "4", "--fps", "2", "--out", str(out)]
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 0, res.output
-    assert "(4 frames" in res.output and out.exists()
+    assert res.output.startswith(f"wrote {out} (") and "; 4 frames" in res.output
+    assert out.exists()
     res = CliRunner().invoke(main, [*args[:-1], str(tmp_path / "r.png")])
     assert res.exit_code == 2 and ".gif or an .svg" in res.output
     # --strict refuses a replay whose obstacles may drift from the run
@@ -239,3 +244,91 @@ def test_cli_render_writes_the_file_and_reports_frames(smoke, tmp_path):
                 assert res.exit_code == 1 and "not exact" in res.output
                 return
     pytest.skip("every smoke replay is exact; nothing to refuse")
+
+
+def _big_replay() -> Replay:
+    """A made-up run on a 100x100 map: one robot walks 30 cells right from (40, 20); two
+    dynamic obstacles, one far from it."""
+    blocked = np.zeros((100, 100), dtype=bool)
+    blocked[::7, ::5] = True
+    blocked[40, :] = False
+    path = np.array([[[40, 20 + t]] for t in range(31)])
+    steps = len(path)
+    far = np.tile(np.array([[5, 5]]), (steps, 1))
+    near = np.array([[41, 30 + min(t, 5)] for t in range(steps)])
+    return Replay(
+        scenario="big",
+        instance=0,
+        solver="x",
+        grid=Grid(blocked),
+        starts=path[0],
+        goals=path[-1],
+        at_goal="disappear",
+        max_steps=60,
+        positions=path,
+        present=np.ones((steps, 1), dtype=bool),
+        arrived=np.arange(steps)[:, None] == steps - 1,
+        dynamic=np.stack([far, near], axis=1),
+    )
+
+
+def test_a_large_map_is_cropped_so_that_robots_stay_visible(tmp_path):
+    rep = _big_replay()
+    view = choose_view(rep)
+    assert view.cell >= MIN_CELL >= 8  # a robot is a disc of at least 6 pixels
+    assert view.cropped and (view.row0, view.col0) == (38, 18)
+    assert (view.height, view.width) == (5, 35)  # the robot's cells, 2 around
+    out = tmp_path / "big.svg"
+    render_svg(rep, out, frames=4)
+    root = ET.parse(out).getroot()
+    assert root.get("data-cell") == str(view.cell)
+    circle = next(root.iter(f"{SVG_NS}circle"))
+    assert float(circle.get("r", "0")) * 2 >= 6
+    (inner,) = [e for e in root.iter(f"{SVG_NS}svg") if e.get("class") == "map"]
+    cs = view.cell
+    assert inner.get("viewBox") == f"{18 * cs} {38 * cs} {35 * cs} {5 * cs}"
+    legend = " ".join(t.text or "" for t in root.iter(f"{SVG_NS}text"))
+    assert "robot" in legend and "dynamic obstacle" in legend
+    assert "cropped to rows 38-42, cols 18-52 of 100x100" in legend
+    # a given cell size draws the whole map
+    assert choose_view(rep, 3) == View(0, 0, 100, 100, 3)
+    # a small map is drawn whole, as before
+    small = choose_view(dataclasses.replace(rep, grid=Grid(np.zeros((16, 16), dtype=bool))))
+    assert small == View(0, 0, 16, 16, 26)
+
+
+def test_a_large_map_gif_has_a_legend_and_the_cli_says_what_it_wrote(tmp_path):
+    pytest.importorskip("PIL")
+    from PIL import Image
+
+    rep = _big_replay()
+    view = choose_view(rep)
+    out = tmp_path / "big.gif"
+    assert render_gif(rep, out, frames=3) == 3
+    with Image.open(out) as im:
+        assert im.size == canvas_size(rep, view)
+        frame = np.array(im.convert("RGB"))
+    # the robot's disc at its start, at the cropped map's scale
+    cs, top = view.cell, HEADER_PX
+    y, x = top + (40 - view.row0) * cs + cs // 2, (20 - view.col0) * cs + cs // 2
+    assert tuple(frame[y, x]) == (0x1F, 0x77, 0xB4)
+    # below the map: the legend (its robot mark drawn in the first agent colour)
+    legend = frame[top + view.height * cs :, :]
+    assert ((legend == (0x1F, 0x77, 0xB4)).all(axis=2)).any()
+
+
+def test_cli_render_of_a_large_map_names_the_file_size_and_crop(tmp_path, monkeypatch):
+    import mapfbench.replay as replay
+
+    rep = _big_replay()
+    monkeypatch.setattr(replay, "load_replay", lambda *a, **k: rep)
+    (tmp_path / "r").mkdir()
+    out = tmp_path / "big.svg"
+    args = ["render", str(tmp_path / "r"), "--scenario", "big", "--solver", "x"]
+    res = CliRunner().invoke(main, [*args, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    width, height = canvas_size(rep, choose_view(rep))
+    assert res.output == (
+        f"wrote {out} ({width}x{height} px, 12 px per cell, cropped to the robots' region: "
+        "rows 38-42, cols 18-52 of 100x100; 31 frames, 30 steps, obstacles from simulator)\n"
+    )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+from html import escape as html_escape
 from pathlib import Path
 from typing import Any
 
@@ -155,18 +156,20 @@ def test_markdown_puts_the_best_in_bold_and_nothing_when_all_tie(tmp_path):
         start = lines.index(f"### {title}")
         return next(ln for ln in lines[start:] if ln.startswith(f"| {scenario} |"))
 
-    assert row("Success rate", "s1") == "| s1 | 50.0% | 50.0% |"  # a tie of all: no bold
-    assert row("Success rate", "s2") == "| s2 | **100.0%** | 0.0% |"  # higher is better
-    assert row("Moving cost", "s1") == "| s1 | 1.50 (0.41) | **1.00 (0.00)** |"
-    assert row("Moving cost", "s2") == "| s2 | 1.20 (0.00) | — |"  # one value: no contest
-    assert row("Flowtime", "s1") == "| s1 | 12.0 (2.0) | **8.0 (0.0)** |"
-    assert row("Detour percentage", "s1") == "| s1 | 50.0% (41) | **0.0% (0)** |"
+    # a tie of all: no bold; a rate shows (successes/runs)
+    assert row("Success rate", "s1") == "| s1 | 50.0% (1/2) | 50.0% (1/2) |"
+    assert row("Success rate", "s2") == "| s2 | **100.0% (1/1)** | 0.0% (0/1) |"
+    # n values averaged per cell: robots that arrived, runs with a flowtime
+    assert row("Moving cost", "s1") == "| s1 | 1.50 (0.41) n=3 | **1.00 (0.00) n=2** |"
+    assert row("Moving cost", "s2") == "| s2 | 1.20 n=1 | — |"  # one value: no contest, no std
+    assert row("Flowtime", "s1") == "| s1 | 12.0 (2.0) n=2 | **8.0 n=1** |"
+    assert row("Detour percentage", "s1") == "| s1 | 50.0% (41) n=3 | **0.0% (0) n=2** |"
     assert "### Computing time" not in text  # no solver has step times
 
 
 def test_csv_is_the_long_summary(tmp_path):
     text = format_csv(summarize(hand_made(tmp_path / "r")))
-    assert text.splitlines()[0] == "scenario,solver,metric,mean,std,n"
+    assert text.splitlines()[0] == "scenario,solver,metric,mean,std,n,runs,successes"
     assert "s1,A,moving_cost,1.5," in text
 
 
@@ -184,7 +187,7 @@ def test_two_directories_sit_side_by_side(tmp_path):
     rs = load_results([a, b])
     assert sorted(set(rs.runs.solver)) == ["astar", "g2rl"]
     assert all(not src.renamed for src in rs.sources)
-    assert "| s1 | 10.0 (0.0) | **9.0 (0.0)** |" in format_markdown(summarize(rs))
+    assert "| s1 | 10.0 n=1 | **9.0 n=1** |" in format_markdown(summarize(rs))
 
 
 def test_the_same_run_in_two_directories_keeps_both_under_new_labels(tmp_path):
@@ -228,7 +231,7 @@ def test_html_is_one_self_contained_page_with_tables_and_figures(tmp_path):
     out = build_report(hand_made(tmp_path / "r"), "html")
     text = out.text
     assert text.startswith("<!DOCTYPE html>") and text.rstrip().endswith("</html>")
-    assert "<td><b>1.00 (0.00)</b></td>" in text
+    assert "<td><b>1.00 (0.00) n=2</b></td>" in text
     # figures are embedded, nothing is fetched from elsewhere
     assert text.count('src="data:image/png;base64,') == 2  # multi-robot s1, single-robot s2
     assert 'src="http' not in text and "<link" not in text
@@ -263,7 +266,7 @@ def test_without_matplotlib_the_report_says_so_and_still_has_the_tables(tmp_path
         assert any("matplotlib" in n and "mapfbench[plot]" in n for n in res.notes)
         assert "matplotlib" in res.text and "Moving cost" in res.text
     html = build_report(d, "html").text
-    assert "data:image/png" not in html and "<b>1.00 (0.00)</b>" in html
+    assert "data:image/png" not in html and "<b>1.00 (0.00) n=2</b>" in html
 
 
 def test_cli_report_without_matplotlib_warns_and_exits_zero(tmp_path, monkeypatch):
@@ -302,7 +305,9 @@ def test_cli_report_combines_directories_and_writes_html(tmp_path):
     )
     assert res.exit_code == 0, res.output
     text = out.read_text()
-    assert "<th>C</th>" in text and "<td><b>6.0 (0.0)</b></td>" in text
+    assert "<th>C</th>" in text and "<td><b>100.0% (1/1)</b></td>" in text
+    # C alone has the highest success rate of s1: no other solver's costs compete with its
+    assert "<td>6.0 n=1</td>" in text
     assert sorted(p.name for p in figs.iterdir()) == ["multi-robot-1.png", "single-robot-1.png"]
 
 
@@ -321,3 +326,61 @@ def test_format_html_escapes_names():
     )
     text = format_html(summary)
     assert "&lt;s&gt;" in text and "a&amp;b" in text and "<s>" not in text
+
+
+def test_a_solver_with_a_lower_success_rate_is_never_bold_for_its_costs(tmp_path):
+    # free-disappear of the smoke suite: astar solves one instance of two (the other is an
+    # invalid plan, no flowtime), with the lowest flowtime and moving cost of the row
+    runs = [
+        run_row("free", 0, "astar", flowtime=16, moving_cost_mean=1.0),
+        run_row("free", 1, "astar", status="invalid_plan", success=False, flowtime=math.nan),
+    ]
+    agents = [agent_row("free", 0, "astar", k, 8, 1.0) for k in (0, 1)]
+    for solver, flow, cost in (("cbs", 20, 1.0), ("hca", 22, 1.1)):
+        for i in (0, 1):
+            runs.append(run_row("free", i, solver, flowtime=flow, moving_cost_mean=cost))
+            agents += [agent_row("free", i, solver, k, 10, cost) for k in (0, 1)]
+    text = format_markdown(summarize(write_results(tmp_path / "r", runs, agents)))
+    lines = text.splitlines()
+
+    def row(title: str) -> str:
+        start = lines.index(f"### {title}")
+        return next(ln for ln in lines[start:] if ln.startswith("| free |"))
+
+    assert row("Success rate") == "| free | 50.0% (1/2) | **100.0% (2/2)** | **100.0% (2/2)** |"
+    assert row("Flowtime") == "| free | 16.0 n=1 | **20.0 (0.0) n=2** | 22.0 (0.0) n=2 |"
+    assert (
+        row("Moving cost") == "| free | 1.00 (0.00) n=2 | **1.00 (0.00) n=4** | 1.10 (0.00) n=4 |"
+    )
+
+
+def test_ties_are_judged_on_the_value_shown(tmp_path):
+    runs = [
+        run_row("s", 0, "A", flowtime=10.01),
+        run_row("s", 0, "B", flowtime=10.02),
+        run_row("s", 0, "C", flowtime=12.0),
+    ]
+    text = format_markdown(summarize(write_results(tmp_path / "r", runs, [])))
+    # A and B both show 10.0: both bold, not just the one a hidden digit favours
+    assert "| s | **10.0 n=1** | **10.0 n=1** | 12.0 n=1 |" in text
+
+
+def test_the_report_says_how_to_read_it(tmp_path):
+    res = build_report(hand_made(tmp_path / "r"), "markdown", figures=False)
+    text = res.text
+    assert "ddof 0" in text and "A blank cell" in text and "—: it has runs but no value" in text
+    assert "highest success rate" in text
+    # under each heading: what its cells average and what n counts
+    assert "### Moving cost\n\nMean (std) over the robots that reached their goal" in text
+    assert "n = those robots" in text and "n = those runs" in text
+
+
+def test_figures_have_captions(tmp_path):
+    pytest.importorskip("matplotlib")
+    from mapfbench.figures import MULTI_CAPTION, SINGLE_CAPTION
+
+    html = build_report(hand_made(tmp_path / "r"), "html").text
+    assert html.count("<figcaption>") == 2
+    assert html_escape(MULTI_CAPTION) in html and html_escape(SINGLE_CAPTION) in html
+    md = build_report(hand_made(tmp_path / "r"), "markdown", out=tmp_path / "o" / "r.md").text
+    assert MULTI_CAPTION in md and SINGLE_CAPTION in md

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
 import pytest
+from click.testing import CliRunner
 
-from mapfbench.results import RUNS_FILE
+from mapfbench.cli import main
+from mapfbench.results import AGENTS_FILE, RUNS_FILE, ResultsError, ResultWriter
 from mapfbench.resultsets import (
     ResultSet,
     Source,
@@ -14,6 +18,7 @@ from mapfbench.resultsets import (
     directory_metadata,
     load_results,
     natural_key,
+    read_directory,
     run_agents,
     scenario_rank,
     success_values,
@@ -141,3 +146,66 @@ def test_success_values_count_a_missing_value_as_a_failure():
     values = pd.Series([True, None, False, float("nan"), True], dtype=object)
     assert success_values(values).tolist() == [1.0, 0.0, 0.0, 0.0, 1.0]
     assert success_values(pd.Series([True, False])).dtype == float
+
+
+def _without_agents(tmp_path: Path) -> Path:
+    d = write_results(tmp_path / "no-agents", [run_row("s1", 0, "A"), run_row("s1", 0, "B")], [])
+    (d / AGENTS_FILE).unlink()
+    return d
+
+
+def _zero_rows(tmp_path: Path) -> Path:
+    d = tmp_path / "zero"
+    ResultWriter(d, {}).close()  # a run of nothing: both files, no rows
+    return d
+
+
+def test_a_directory_without_agents_or_without_runs_is_refused(tmp_path):
+    bare = _without_agents(tmp_path)
+    with pytest.raises(ResultsError, match=f"^{bare}: {RUNS_FILE} without {AGENTS_FILE} beside"):
+        read_directory(bare)
+    zero = _zero_rows(tmp_path)
+    with pytest.raises(ResultsError, match=rf"^{zero}: no runs in {RUNS_FILE} \(zero rows\)$"):
+        load_results([zero])
+    good = write_results(tmp_path / "good", [run_row("s1", 0, "A")], [])
+    runs, agents = read_directory(good)  # no agent rows is fine: agents.parquet is there
+    assert len(runs) == 1 and agents.empty
+
+
+@pytest.mark.parametrize("kind", ["no agents.parquet", "zero rows"])
+@pytest.mark.parametrize("command", ["report", "compare", "paired"])
+def test_results_commands_say_so_in_one_line(tmp_path, kind, command):
+    bad = _without_agents(tmp_path) if kind == "no agents.parquet" else _zero_rows(tmp_path)
+    good = write_results(tmp_path / "good", [run_row("s1", 0, "A"), run_row("s1", 0, "B")], [])
+    args = {
+        "report": ["report", str(bad)],
+        "compare": ["compare", str(good), str(bad)],
+        "paired": ["paired", str(bad), "--solver", "A", "--baseline", "B"],
+    }[command]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == (1 if command == "report" else 2), res.output
+    assert res.output.count("\n") == 1 and "Traceback" not in res.output, res.output
+    assert str(bad) in res.output
+    assert (AGENTS_FILE if kind == "no agents.parquet" else "zero rows") in res.output
+
+
+@pytest.mark.parametrize("command", ["report", "compare", "paired", "render"])
+def test_a_truncated_results_file_is_one_line(tmp_path, command):
+    bad = write_results(tmp_path / "bad", [run_row("s1", 0, "A"), run_row("s1", 0, "B")], [])
+    data = (bad / RUNS_FILE).read_bytes()
+    (bad / RUNS_FILE).write_bytes(data[: len(data) // 2])
+    good = write_results(tmp_path / "good", [run_row("s1", 0, "A")], [])
+    args = {
+        "report": ["report", str(bad)],
+        "compare": ["compare", str(good), str(bad)],
+        "paired": ["paired", str(bad), "--solver", "A", "--baseline", "B"],
+        "render": ["render", str(bad), "--scenario", "s1", "--solver", "A"],
+    }[command]
+    if command == "render":
+        args += ["--out", str(tmp_path / "run.svg")]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == (2 if command in ("compare", "paired") else 1), res.output
+    assert res.output.count("\n") == 1 and "Traceback" not in res.output, res.output
+    # the message of mapfbench.results as it is, not wrapped in another
+    message = res.output.split(": ", 1)[1].removeprefix("NEW: ")
+    assert message.startswith(f"{bad / RUNS_FILE}: not a readable Parquet file ("), res.output
