@@ -31,12 +31,16 @@ def parse_solvers(
 ) -> list[SolverSpec]:
     from mapfbench.solvers import parse_spec
 
-    specs = []
+    specs: list[SolverSpec] = []
     for v in values:
         try:
-            specs.append(parse_spec(v))
+            spec = parse_spec(v)
         except MapfbenchError as exc:
             raise click.BadParameter(str(exc), ctx=ctx, param=param) from None
+        if spec in specs:
+            # the same label twice would be two runs of one (scenario, instance, solver) key
+            raise click.BadParameter(f"{spec.label} is given twice", ctx=ctx, param=param)
+        specs.append(spec)
     return specs
 
 

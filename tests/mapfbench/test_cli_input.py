@@ -26,6 +26,15 @@ def test_run_refuses_a_time_limit_that_is_not_a_finite_positive_number(tmp_path,
     assert not out.exists()
 
 
+@pytest.mark.parametrize("same", [("astar", "astar"), ("ecbs:w=1.1", "ecbs:w=1.10")])
+def test_run_refuses_a_solver_given_twice(tmp_path, same):
+    out = tmp_path / "r"
+    args = ["run", "--scenario", str(SMOKE), "--out", str(out)]
+    res = _invoke(*args, "--solver", same[0], "--solver", same[1])
+    assert res.exit_code == 2, res.output
+    assert "given twice" in res.output and not out.exists()
+
+
 def test_run_refuses_a_negative_seed(tmp_path):
     res = _invoke("run", "--scenario", str(SMOKE), "--out", str(tmp_path / "r"), "--seed", "-1")
     assert res.exit_code == 2, res.output
