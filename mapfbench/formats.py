@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mapfbench.errors import FormatError
+from mapfbench.footprint import FootprintError, check_fits, grid_bytes
 from mapfbench.grid import Grid, Position
 from mapfbench.search import four_connected_lengths
 
@@ -36,6 +37,25 @@ BLOCKED_CHARS = frozenset("@OTW")
 
 _SCEN_FIELDS = "bucket map width height sx sy gx gy optimal_length"
 _PathLike = str | os.PathLike[str]
+
+
+# -- reading files ---------------------------------------------------------------------
+def _read_text(path: _PathLike, kind: str) -> str:
+    """The text of a ``kind`` (``map`` / ``scen``) file: UTF-8 without NUL bytes.
+
+    Raises
+    ------
+    FormatError
+        ``path: not a text map file`` (or ``scen``) for anything else, without its content.
+    """
+    with open(path, "rb") as fh:
+        data = fh.read()
+    try:
+        if b"\0" not in data:
+            return data.decode("utf-8")
+    except UnicodeDecodeError:
+        pass
+    raise FormatError(os.fspath(path), None, f"not a text {kind} file")
 
 
 # -- maps --------------------------------------------------------------------------------
@@ -79,9 +99,19 @@ def parse_map(text: str, path: str = "<string>") -> Grid:
     Raises
     ------
     FormatError
-        ``path:line: message`` for a missing or garbled header, a non-integer size, a row of
-        the wrong width, an unknown character, or too few / too many rows. Trailing blank
-        lines and trailing whitespace on a line are ignored.
+        ``path:line: message`` for a missing or garbled header, a non-integer size, a map
+        larger than this machine's memory (refused before anything of its size is
+        allocated, :func:`mapfbench.footprint.check_fits`), a row of the wrong width, an
+        unknown character, or too few / too many rows. Trailing blank lines and trailing
+        whitespace on a line are ignored.
+
+    Notes
+    -----
+    What an error may quote: nothing of a file whose first line is not a ``type <word>``
+    header, since such a file is not a map at all and may be anything a suite names
+    (``/etc/passwd``); once that line is there, a message may quote the offending part of
+    a later line (a header value, the ``map`` line, a character), which helps to fix a
+    map that is nearly right.
     """
     path = str(path)
     lines = [ln.rstrip() for ln in text.splitlines()]
@@ -89,7 +119,12 @@ def parse_map(text: str, path: str = "<string>") -> Grid:
     def line_at(i: int) -> str | None:
         return lines[i] if i < len(lines) else None
 
-    _header_value(path, 1, line_at(0), "type")
+    first_line = line_at(0)
+    if first_line is None:
+        raise FormatError(path, 1, "file ends before the 'type' header line")
+    words = first_line.split()
+    if len(words) != 2 or words[0].lower() != "type":
+        raise FormatError(path, 1, "not a MovingAI map: line 1 is not a 'type <value>' header")
     sizes: dict[str, int] = {}
     for i in (1, 2):
         line = line_at(i)
@@ -99,6 +134,10 @@ def parse_map(text: str, path: str = "<string>") -> Grid:
             key = "height" if "height" not in sizes else "width"  # name the one still missing
         sizes[key] = _positive_int(path, i + 1, key, _header_value(path, i + 1, line, key))
     height, width = sizes["height"], sizes["width"]
+    try:
+        check_fits(f"a {height} x {width} map", grid_bytes(height, width))
+    except FootprintError as exc:
+        raise FormatError(path, 3, str(exc)) from None
     map_line = line_at(3)
     if map_line is None or map_line.strip().lower() != "map":
         got = "end of file" if map_line is None else repr(map_line.strip())
@@ -138,9 +177,15 @@ def parse_map(text: str, path: str = "<string>") -> Grid:
 
 
 def read_map(path: _PathLike) -> Grid:
-    """Read a MovingAI ``.map`` file; see :func:`parse_map`."""
-    with open(path, encoding="utf-8") as fh:
-        return parse_map(fh.read(), os.fspath(path))
+    """Read a MovingAI ``.map`` file; see :func:`parse_map`.
+
+    Raises
+    ------
+    FormatError
+        Also ``path: not a text map file`` for a file that is not UTF-8 text or holds a NUL
+        byte (without its content).
+    """
+    return parse_map(_read_text(path, "map"), os.fspath(path))
 
 
 def format_map(grid: Grid) -> str:
@@ -190,6 +235,14 @@ def _scen_int(path: str, lineno: int, name: str, text: str) -> int:
         raise FormatError(path, lineno, f"{name} must be an integer, got {text!r}") from None
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def parse_scen(text: str, path: str = "<string>") -> list[ScenEntry]:
     """Parse the text of a MovingAI ``.scen`` file.
 
@@ -213,17 +266,20 @@ def parse_scen(text: str, path: str = "<string>") -> list[ScenEntry]:
     FormatError
         ``path:line: message`` for a missing version line, a wrong field count, a
         non-integer bucket, size or coordinate, or a non-numeric length.
+
+    Notes
+    -----
+    What an error may quote: nothing of a file whose first line is not ``version
+    <number>`` (it is not a scen file, and may be anything a suite names); after that
+    line, the offending field of a row.
     """
     path = str(path)
     lines = text.splitlines()
     head = lines[0].split() if lines else []
-    if len(head) != 2 or head[0].lower() != "version":
-        got = repr(lines[0].strip()) if lines else "an empty file"
-        raise FormatError(path, 1, f"expected 'version 1' header, got {got}")
-    try:
-        float(head[1])
-    except ValueError:
-        raise FormatError(path, 1, f"version must be a number, got {head[1]!r}") from None
+    if not lines:
+        raise FormatError(path, 1, "expected 'version 1' header, got an empty file")
+    if len(head) != 2 or head[0].lower() != "version" or not _is_number(head[1]):
+        raise FormatError(path, 1, "not a MovingAI scen file: line 1 is not a 'version 1' header")
 
     entries: list[ScenEntry] = []
     for i, raw in enumerate(lines[1:], start=2):
@@ -256,9 +312,15 @@ def parse_scen(text: str, path: str = "<string>") -> list[ScenEntry]:
 
 
 def read_scen(path: _PathLike) -> list[ScenEntry]:
-    """Read a MovingAI ``.scen`` file; see :func:`parse_scen`."""
-    with open(path, encoding="utf-8") as fh:
-        return parse_scen(fh.read(), os.fspath(path))
+    """Read a MovingAI ``.scen`` file; see :func:`parse_scen`.
+
+    Raises
+    ------
+    FormatError
+        Also ``path: not a text scen file`` for a file that is not UTF-8 text or holds a
+        NUL byte (without its content).
+    """
+    return parse_scen(_read_text(path, "scen"), os.fspath(path))
 
 
 def _format_length(value: float) -> str:

@@ -8,6 +8,8 @@ The package's modules, each importing only those before it:
   :func:`build_problem`;
 - :mod:`~mapfbench.scenario.locate`: line numbers of TOML keys, for error messages;
 - :mod:`~mapfbench.scenario.checker`: typed reads that record located errors;
+- :mod:`~mapfbench.scenario.runnable`: :func:`check_runnable`, what would fail every job of
+  a valid suite (solver constructors, memory, shared starts or goals, placement);
 - :mod:`~mapfbench.scenario.validate`: the schema, :func:`load_suite` and :func:`check_suite`.
 
 The suite format is described in ``docs/formats.md``.
@@ -16,6 +18,7 @@ The suite format is described in ``docs/formats.md``.
 from __future__ import annotations
 
 from mapfbench.scenario.build import build_problem, clear_cache, instance_seed, map_seed
+from mapfbench.scenario.runnable import check_runnable
 from mapfbench.scenario.spec import (
     AT_GOAL_MODES,
     COLLISION_MODES,
@@ -39,6 +42,7 @@ __all__ = [
     "ScenarioSpec",
     "Suite",
     "build_problem",
+    "check_runnable",
     "check_suite",
     "clear_cache",
     "instance_seed",

@@ -9,10 +9,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mapfbench import formats, generators
+from mapfbench import generators
 from mapfbench.errors import FormatError, SuiteError
-from mapfbench.scenario.build import build_problem, dynamic_count, file_map, file_scen, scenario_map
+from mapfbench.scenario.build import file_map, file_scen
 from mapfbench.scenario.checker import BAD, Checker, show, type_name
+from mapfbench.scenario.runnable import runnable_problems
 from mapfbench.scenario.spec import (
     AT_GOAL_MODES,
     COLLISION_MODES,
@@ -99,53 +100,20 @@ def load_suite(path: str | Path, *, seed: int | None = None) -> Suite:
 def check_suite(path: str | Path) -> list[str]:
     """Every problem of a suite file, each ``path:line: message``; empty when it is sound.
 
-    Beyond :func:`load_suite`'s checks: scen rows against their map (start on an obstacle,
-    unreachable goal, off-map cells), generator parameters the generator rejects, dynamic
-    obstacles that do not fit, and agent placement (instance 0 of each scenario is built;
-    later instances of ``per_instance`` maps are not). Nothing is run.
+    The schema problems of :func:`load_suite`, then, for the scenarios that validated,
+    everything :func:`~mapfbench.scenario.runnable.check_runnable` finds that would fail
+    jobs: solver specs whose constructor rejects a value, runs larger than memory, scen rows
+    against their map (start on an obstacle, unreachable goal, off-map cells, shared starts
+    or goals), generator parameters the generator rejects, dynamic obstacles that do not
+    fit, and agent placement (instance 0 of each scenario is built; later instances of
+    ``per_instance`` maps are not). Nothing is run.
     """
     parsed = _parse(Path(path), None)
     problems = [str(e) for e in parsed.errors]
     ck, suite = parsed.checker, parsed.suite
     if ck is None or suite is None:
         return problems
-    ck.errors = []
-    for sc in suite.scenarios:
-        w = ("scenario", parsed.indices[sc.name])
-        _deep_check(ck, suite, sc, w)
-    return problems + [str(e) for e in ck.errors]
-
-
-def _deep_check(ck: Checker, suite: Suite, sc: ScenarioSpec, w: tuple[Any, ...]) -> None:
-    at_map = (*w, "map")
-    try:
-        grid = scenario_map(suite, sc, 0)
-    except FormatError as exc:
-        ck.file_error(exc, (*at_map, "file"))
-        return
-    except ValueError as exc:
-        ck.error(at_map, f"scenario {sc.name!r}: cannot generate the map: {exc}")
-        return
-    if sc.agents.scen is not None:
-        try:
-            formats.check_scen_against_map(
-                list(file_scen(sc.agents.scen)), grid, str(sc.agents.scen)
-            )
-        except FormatError as exc:
-            ck.file_error(exc, (*w, "agents", "scen"))
-            return
-    dynamic = dynamic_count(sc, grid)
-    if sc.dynamic is not None and dynamic + sc.agents.count > grid.free_count:
-        ck.error(
-            (*w, "dynamic"),
-            f"{sc.agents.count} agents and {dynamic} dynamic obstacles do not fit in the "
-            f"{grid.free_count} free cells of the map",
-        )
-        return
-    try:
-        build_problem(suite, sc, 0)
-    except ValueError as exc:
-        ck.error((*w, "agents"), f"cannot place the agents: {exc}")
+    return problems + runnable_problems(ck, suite, parsed.indices, provisional=bool(problems))
 
 
 # --------------------------------------------------------------------------------------

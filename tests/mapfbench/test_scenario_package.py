@@ -7,12 +7,13 @@ import shutil
 import textwrap
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from mapfbench import scenario as scn
 from mapfbench.errors import FormatError
-from mapfbench.scenario import build, checker, locate, spec, validate
+from mapfbench.scenario import build, checker, locate, runnable, spec, validate
 from mapfbench.scenario.build import dynamic_count, file_map, scenario_map
 from mapfbench.scenario.checker import BAD, REQUIRED, Checker
 
@@ -29,6 +30,7 @@ PUBLIC = {
     "ScenarioSpec",
     "Suite",
     "build_problem",
+    "check_runnable",
     "check_suite",
     "clear_cache",
     "instance_seed",
@@ -43,7 +45,8 @@ ALLOWED_IMPORTS = {
     "locate": set(),
     "build": {"spec"},
     "checker": {"locate"},
-    "validate": {"spec", "build", "checker"},
+    "runnable": {"spec", "build", "checker"},
+    "validate": {"spec", "build", "checker", "runnable"},
 }
 """Which sibling modules each module may import: an order, so there is no cycle."""
 
@@ -64,7 +67,7 @@ def test_the_package_exports_the_names_of_the_old_module():
     assert scn.load_suite is validate.load_suite
 
 
-@pytest.mark.parametrize("module", [spec, locate, build, checker, validate])
+@pytest.mark.parametrize("module", [spec, locate, build, checker, runnable, validate])
 def test_each_module_declares_what_it_exports(module):
     assert module.__all__, module.__name__
     for name in module.__all__:
@@ -171,12 +174,13 @@ def test_reads_return_defaults_and_record_missing_required_keys():
 def test_reads_reject_wrong_values_at_the_key_line(read, value, message):
     ck = _checker()
     w = ("scenario", 0)
-    kwargs = {
+    options: dict[str, dict[str, Any]] = {
         "integer": {"minimum": 0},
         "number": {"positive": True},
         "string": {},
         "boolean": {"default": False},
-    }[read]
+    }
+    kwargs = options[read]
     assert getattr(ck, read)({"flag": value}, "flag", w, **kwargs) is BAD
     assert [str(e) for e in ck.errors] == [f"s.toml:7: {message}"]
 
