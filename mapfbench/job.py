@@ -226,6 +226,11 @@ def _run_planner(row: dict[str, Any], sim: Simulator, planner: Planner, deadline
         row.update(status="timeout", message=str(exc) or "planner hit its time limit")
     row["plan_time_s"] = time.perf_counter() - t0
     if raw is None:
+        if row["status"] == "error":  # neither NoSolution nor TimeoutError: plan() gave None
+            row["message"] = (
+                f"{type(planner).__name__}.plan() returned None, expected one path per agent"
+                " (raise mapfbench.solvers.NoSolution when there is none)"
+            )
         return
     try:
         paths = _check_paths(problem, raw)

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import multiprocessing as mp
 import os
+import signal
+import sys
+import threading
 import time
 from collections.abc import Generator
 from dataclasses import dataclass
@@ -12,10 +17,43 @@ from typing import Any
 
 from mapfbench.job import GRACE_S, Job, JobResult, failure_result, run_job
 
-__all__ = ["execute"]
+__all__ = ["PARENT_POLL_S", "execute"]
+
+PARENT_POLL_S = 0.5
+"""Seconds between a worker's checks that the process that started it is still alive."""
+
+_PR_SET_PDEATHSIG = 1  # prctl(2) option: the signal a process gets when its parent dies
 
 
-def _worker_main(conn: Connection) -> None:
+def _watch_parent(parent: int) -> None:
+    while True:
+        if os.getppid() != parent:  # re-parented: whoever started us is gone
+            os._exit(1)
+        time.sleep(PARENT_POLL_S)
+
+
+def _die_with_parent(parent: int, parent_main_thread: bool) -> None:
+    """Make this worker exit when its parent process goes, however it goes (SIGKILL too).
+
+    On Linux the kernel sends SIGKILL at once (``PR_SET_PDEATHSIG``; only when the parent
+    forked from its main thread, since the signal follows the forking thread, not the
+    process); everywhere a daemon thread polls the parent id every :data:`PARENT_POLL_S`.
+    """
+    if parent_main_thread and sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
+    if os.getppid() != parent:  # the parent died before the line above took effect
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def _worker_main(conn: Connection, parent: int, parent_main_thread: bool) -> None:
+    _die_with_parent(parent, parent_main_thread)
+    # The parent handles interrupts and stops the workers itself: a Ctrl-C reaching the
+    # whole process group must not turn the running jobs into error rows, and a SIGTERM
+    # handler inherited from the parent (``mapfbench run``'s) is the parent's business.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     # Worker processes each use one thread: jobs run in parallel across processes, and two
     # busy-waiting thread pools on two cores ruin throughput.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -55,7 +93,8 @@ def execute(jobs: list[Job], n_workers: int = 1) -> Generator[tuple[Job, JobResu
     A job that overruns its time limit by more than :data:`~mapfbench.job.GRACE_S` has its
     worker killed and replaced (a ``timeout`` row); a worker that dies gives an ``error`` row.
     Results are independent of ``n_workers``: each job is a pure function of its fields.
-    Closing the generator stops the workers.
+    Closing the generator stops the workers, and a worker exits by itself when the process
+    that started it dies (even by SIGKILL).
     """
     ctx = _context()
     pending = list(reversed(jobs))
@@ -63,7 +102,8 @@ def execute(jobs: list[Job], n_workers: int = 1) -> Generator[tuple[Job, JobResu
 
     def spawn() -> _Worker:
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        main = threading.current_thread() is threading.main_thread()
+        proc = ctx.Process(target=_worker_main, args=(child, os.getpid(), main), daemon=True)
         proc.start()
         child.close()
         return _Worker(proc, parent)

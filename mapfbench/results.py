@@ -25,6 +25,7 @@ __all__ = [
     "RUN_KEY",
     "ResultWriter",
     "ResultsError",
+    "directory_metadata",
     "done_keys",
     "has_results",
     "provenance",
@@ -112,6 +113,23 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
         return json.loads(raw) if raw else {}
     except ValueError:
         raise ResultsError(f"{path}: its provenance metadata is not JSON") from None
+
+
+def directory_metadata(directory: str | Path) -> dict[str, Any]:
+    """The provenance of a results directory: its newest part's (an interrupted run), else
+    its ``runs.parquet``'s.
+
+    Empty when the directory holds no results or they carry no provenance.
+
+    Raises
+    ------
+    ResultsError
+        If that file is not a readable Parquet file or its provenance is not JSON.
+    """
+    d = Path(directory)
+    parts = sorted((d / PARTS_DIR).glob("*-runs.parquet"))
+    candidates = [*reversed(parts), *_existing(d / RUNS_FILE)]
+    return read_metadata(candidates[0]) if candidates else {}
 
 
 def _read_one(path: Path, key: Iterable[str]) -> pd.DataFrame:

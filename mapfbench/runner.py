@@ -2,28 +2,42 @@
 
 from __future__ import annotations
 
+import json
+from collections import Counter
 from collections.abc import Callable, Generator
 from contextlib import closing
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from mapfbench.errors import MapfbenchError
 from mapfbench.job import GRACE_S, STATUSES, Job, JobResult, failure_result, run_job
 from mapfbench.local_backend import execute
 from mapfbench.ray_backend import execute_ray
-from mapfbench.results import ResultWriter, done_keys, has_results, provenance
+from mapfbench.results import (
+    ResultWriter,
+    directory_metadata,
+    done_keys,
+    has_results,
+    provenance,
+)
 from mapfbench.scenario import Suite
 from mapfbench.solvers import SolverSpec
 
 __all__ = [
     "BACKENDS",
     "GRACE_S",
+    "RESUME_CHECKS",
     "STATUSES",
     "Job",
     "JobResult",
+    "ResumeError",
     "RunSummary",
+    "SolverFailure",
     "execute",
     "failure_result",
     "plan_jobs",
+    "resume_conflicts",
     "run_job",
     "run_suite",
 ]
@@ -51,9 +65,37 @@ def plan_jobs(
     return jobs
 
 
+RESUME_CHECKS = (
+    ("suite_sha256", "suite file"),
+    ("suite_seed", "seed"),
+    ("solvers", "solvers"),
+)
+"""Provenance fields that ``--resume`` requires equal in the directory and the new run, each
+with the words naming it in the refusal."""
+
+
+class ResumeError(MapfbenchError):
+    """``--resume`` into a directory whose results came from another suite, seed or solvers."""
+
+
+@dataclass(frozen=True)
+class SolverFailure:
+    """A solver every job of which (in one :func:`run_suite` call) failed with one error."""
+
+    solver: str
+    jobs: int
+    message: str
+
+
 @dataclass(frozen=True)
 class RunSummary:
-    """What :func:`run_suite` did."""
+    """What :func:`run_suite` did.
+
+    ``errors`` counts the runs this call finished whose status is neither ``ok`` nor
+    ``not_applicable``, ``unsolved`` the ``ok`` runs in which some agent did not arrive;
+    ``statuses`` counts those runs per status (in :data:`STATUSES` order) and
+    ``failed_solvers`` names each solver all of whose jobs gave one and the same ``error``.
+    """
 
     total: int
     skipped: int
@@ -61,6 +103,78 @@ class RunSummary:
     errors: int
     unsolved: int
     out: Path
+    statuses: dict[str, int] = field(default_factory=dict)
+    failed_solvers: tuple[SolverFailure, ...] = ()
+
+
+def _label(spec: SolverSpec) -> str:
+    return spec.label
+
+
+def _canonical(value: Any) -> Any:
+    """``value`` as it reads back from the JSON provenance, for comparisons."""
+    return json.loads(json.dumps(value, default=str, sort_keys=True))
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(_canonical(value), sort_keys=True)
+    return text[:12] + "..." if len(text) > 40 else text
+
+
+def resume_conflicts(before: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    """What differs between a results directory's provenance and a new run's, one phrase each.
+
+    Only the :data:`RESUME_CHECKS` fields present in both count (results written before a
+    field was recorded are not refused for lacking it).
+    """
+    found = []
+    for key, words in RESUME_CHECKS:
+        if key not in before or key not in now:
+            continue
+        old, new = _canonical(before[key]), _canonical(now[key])
+        if old == new:
+            continue
+        if key == "solvers" and isinstance(old, dict) and isinstance(new, dict):
+            parts = [f"{label} only in the directory" for label in sorted(set(old) - set(new))]
+            parts += [f"{label} only in this run" for label in sorted(set(new) - set(old))]
+            parts += [
+                f"{label} with {_short(new[label])} here, {_short(old[label])} there"
+                for label in sorted(set(old) & set(new))
+                if old[label] != new[label]
+            ]
+            found.append(f"{words} differ ({', '.join(parts)})")
+        else:
+            found.append(f"{words} {_short(new)} here, {_short(old)} in the directory")
+    return found
+
+
+def _resume_metadata(out: Path, meta: dict[str, Any], force: bool) -> dict[str, Any]:
+    """The provenance to write when resuming into ``out``; refuses a mix unless ``force``."""
+    before = directory_metadata(out)
+    conflicts = resume_conflicts(before, meta)
+    if not conflicts:
+        return meta
+    if not force:
+        raise ResumeError(
+            f"{out}: --resume would mix results: {'; '.join(conflicts)} (use another --out,"
+            " or --resume --force to mix them, recording both)"
+        )
+    earlier = [b for b in before.get("previous", []) if isinstance(b, dict)]
+    previous = {k: v for k, v in before.items() if k != "previous"}
+    return {**meta, "forced_resume": conflicts, "previous": [*earlier, previous]}
+
+
+def _failed_solvers(runs: list[tuple[str, str, str]]) -> tuple[SolverFailure, ...]:
+    """Solvers whose every run in ``runs`` (``(solver, status, message)``) is an ``error``
+    with one message."""
+    by_solver: dict[str, list[tuple[str, str]]] = {}
+    for solver, status, message in runs:
+        by_solver.setdefault(solver, []).append((status, message))
+    failed = []
+    for label, fates in sorted(by_solver.items()):
+        if len(set(fates)) == 1 and fates[0][0] == "error":
+            failed.append(SolverFailure(label, len(fates), fates[0][1]))
+    return tuple(failed)
 
 
 def run_suite(
@@ -72,6 +186,7 @@ def run_suite(
     limit: int | None = None,
     time_limit: float | None = None,
     resume: bool = False,
+    force: bool = False,
     record_dynamic: bool = False,
     progress: Callable[[int, int, int], None] | None = None,
     command: str | None = None,
@@ -93,7 +208,13 @@ def run_suite(
         Ray cluster to join; without it the ray backend starts a local Ray instance.
     resume : bool
         Skip jobs whose (scenario, instance, solver) is already in ``out``; without it an
-        ``out`` that holds results is refused with ``FileExistsError``.
+        ``out`` that holds results is refused with ``FileExistsError``. The directory's
+        suite file (its SHA-256), seed and solvers (labels and parameters) must be this
+        run's (:func:`resume_conflicts`), or :class:`ResumeError` names what differs.
+    force : bool
+        With ``resume``, mix results of another suite, seed or solvers anyway; the new
+        provenance records what differed (``forced_resume``) and the directory's own
+        (``previous``).
     progress : callable, optional
         Called as ``progress(done, failures, total)`` after each job.
     """
@@ -107,37 +228,52 @@ def run_suite(
     all_jobs = plan_jobs(
         suite, solvers, limit=limit, time_limit=time_limit, record_dynamic=record_dynamic
     )
-    done = done_keys(out) if resume else set()
-    todo = [j for j in all_jobs if j.key not in done]
     meta = provenance(
         suite=suite.name,
         suite_file=str(suite.path),
         suite_sha256=suite.sha256,
         suite_seed=suite.seed,
-        solvers={s.label: s.kwargs() for s in {s for j in all_jobs for s in [j.solver]}},
+        solvers={s.label: s.kwargs() for s in sorted({j.solver for j in all_jobs}, key=_label)},
         command=command,
     )
+    done: set[tuple[str, int, str]] = set()
+    if resume and has_results(out):
+        meta = _resume_metadata(out, meta, force)
+        done = done_keys(out)
+    todo = [j for j in all_jobs if j.key not in done]
     results: Generator[tuple[Job, JobResult], None, None]
     if backend == "ray":
         results = execute_ray(todo, address=ray_address, max_in_flight=jobs)
     else:
         results = execute(todo, jobs or 1)
     writer = ResultWriter(out, meta)
+    fates: list[tuple[str, str, str]] = []
     errors = unsolved = 0
-    finished = 0
     # Closing the generator stops the workers (or shuts down the Ray started here) before the
     # writer flushes: every finished job is on disk, whatever interrupted the loop.
     try:
         with closing(results):
             for _, result in results:
-                writer.add(result.run, result.agents, result.dynamic)
-                finished += 1
-                if result.run["status"] not in ("ok", "not_applicable"):
+                run = result.run
+                writer.add(run, result.agents, result.dynamic)
+                fates.append((str(run["solver"]), str(run["status"]), str(run.get("message"))))
+                if run["status"] not in ("ok", "not_applicable"):
                     errors += 1
-                elif result.run["status"] == "ok" and not result.run.get("success"):
+                elif run["status"] == "ok" and not run.get("success"):
                     unsolved += 1
                 if progress:
-                    progress(finished, errors + unsolved, len(todo))
+                    progress(len(fates), errors + unsolved, len(todo))
     finally:
         writer.close()
-    return RunSummary(len(all_jobs), len(all_jobs) - len(todo), finished, errors, unsolved, out)
+    counts = Counter(f[1] for f in fates)
+    order = [*STATUSES, *sorted(set(counts) - set(STATUSES))]
+    return RunSummary(
+        len(all_jobs),
+        len(all_jobs) - len(todo),
+        len(fates),
+        errors,
+        unsolved,
+        out,
+        {st: counts[st] for st in order if counts[st]},
+        _failed_solvers(fates),
+    )

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING
 
 import click
 import numpy as np
@@ -21,7 +26,68 @@ from mapfbench.cli.params import (
 from mapfbench.errors import FormatError, MapfbenchError
 from mapfbench.solvers import SolverSpec
 
-__all__ = ["generate", "run", "solvers", "validate"]
+if TYPE_CHECKING:
+    from mapfbench.runner import RunSummary
+
+__all__ = [
+    "EXIT_INTERRUPTED",
+    "EXIT_REFUSED",
+    "EXIT_SOLVER_FAILED",
+    "EXIT_TERMINATED",
+    "generate",
+    "run",
+    "solvers",
+    "validate",
+]
+
+EXIT_REFUSED = 1
+"""``run`` refused its input before running anything (the suite, a solver that cannot be
+made, an output directory or ``--resume`` that would mix results), or the backend failed
+(the runs it finished are kept)."""
+EXIT_SOLVER_FAILED = 3
+"""``run`` finished, but some solver failed every one of its jobs with one same error."""
+EXIT_INTERRUPTED = 130
+"""``run`` was interrupted (SIGINT, Ctrl-C); the finished runs are kept."""
+EXIT_TERMINATED = 143
+"""``run`` got SIGTERM (``timeout``, SLURM, ``docker stop``); the finished runs are kept."""
+
+
+class _Terminated(BaseException):
+    """Raised in the main thread by SIGTERM, so that it unwinds like a KeyboardInterrupt."""
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the cleanup
+    raise _Terminated
+
+
+@contextmanager
+def _sigterm_unwinds() -> Iterator[None]:
+    """SIGTERM handled like SIGINT while the block runs: the stack unwinds (workers stopped,
+    the results written) instead of the process dying at once."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _describe(summary: RunSummary) -> str:
+    """One line: the runs per status, ``ok`` ones split into solved and unsolved."""
+    counts = []
+    for status, n in summary.statuses.items():
+        if status == "ok" and summary.unsolved:
+            counts.append(f"{n} ok ({summary.unsolved} unsolved)")
+        else:
+            counts.append(f"{n} {status}")
+    return (
+        f"{summary.ran} runs ({summary.skipped} skipped as done): "
+        f"{', '.join(counts) or 'nothing to run'} -> {summary.out}"
+    )
 
 
 @click.command(context_settings=CONTEXT)
@@ -76,7 +142,17 @@ __all__ = ["generate", "run", "solvers", "validate"]
     help="Run only the first N instances of each scenario.",
 )
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the suite seed.")
-@click.option("--resume", is_flag=True, help="Skip runs already in --out.")
+@click.option(
+    "--resume",
+    is_flag=True,
+    help="Skip runs already in --out; refused if its suite file, seed or solvers differ.",
+)
+@click.option(
+    "--force",
+    is_flag=True,
+    help="With --resume: mix results of another suite file, seed or solvers anyway (the"
+    " metadata records both).",
+)
 @click.option(
     "--time-limit",
     type=Seconds(),
@@ -99,11 +175,26 @@ def run(
     limit: int | None,
     seed: int | None,
     resume: bool,
+    force: bool,
     time_limit: float | None,
     record_dynamic: bool,
     quiet: bool,
 ) -> None:
     """Run every (instance x solver) of a suite and write Parquet results.
+
+    The suite is checked first (solvers made once, memory, placement): any problem is
+    printed as FILE:LINE: MESSAGE and nothing runs. SIGTERM, like Ctrl-C, stops the
+    workers and writes the finished runs.
+
+    \b
+    Exit codes:
+      0    every job ran (the summary counts the runs per status)
+      1    refused: the suite, a solver, --out or --resume (nothing ran); or the
+           backend failed (the runs it finished are kept)
+      2    bad command line (an unknown option, a malformed value)
+      3    every job ran, but some solver failed all its jobs with one same error
+      130  interrupted (SIGINT, Ctrl-C); finished runs kept, continue with --resume
+      143  terminated (SIGTERM); finished runs kept, continue with --resume
 
     \b
     Examples:
@@ -115,15 +206,22 @@ def run(
     """
     if ray_address is not None and backend != "ray":
         raise click.BadParameter("needs --backend ray", param_hint="--ray-address")
+    if force and not resume:
+        raise click.BadParameter("needs --resume", param_hint="--force")
     from tqdm import tqdm
 
     from mapfbench.runner import plan_jobs, run_suite
-    from mapfbench.scenario import load_suite
+    from mapfbench.scenario import check_runnable, load_suite
 
     try:
         suite = load_suite(suite_path, seed=seed)
     except (MapfbenchError, OSError) as exc:
         raise click.ClickException(str(exc)) from None
+    problems = check_runnable(suite, solvers or None, limit=limit)
+    for problem in problems:
+        click.echo(problem, err=True)
+    if problems:
+        sys.exit(EXIT_REFUSED)
     make_directory(out)
     total = len(plan_jobs(suite, solvers or None, limit=limit))
     bar = tqdm(total=total, unit="run", disable=quiet, file=sys.stderr, dynamic_ncols=True)
@@ -136,33 +234,40 @@ def run(
         bar.refresh()
 
     try:
-        summary = run_suite(
-            suite,
-            out,
-            solvers=solvers or None,
-            jobs=jobs,
-            limit=limit,
-            time_limit=time_limit,
-            resume=resume,
-            record_dynamic=record_dynamic,
-            progress=progress,
-            command=" ".join(sys.argv),
-            backend=backend,
-            ray_address=ray_address,
-        )
+        with _sigterm_unwinds():
+            summary = run_suite(
+                suite,
+                out,
+                solvers=solvers or None,
+                jobs=jobs,
+                limit=limit,
+                time_limit=time_limit,
+                resume=resume,
+                force=force,
+                record_dynamic=record_dynamic,
+                progress=progress,
+                command=" ".join(sys.argv),
+                backend=backend,
+                ray_address=ray_address,
+            )
     except (FileExistsError, MapfbenchError) as exc:
         bar.close()
         raise click.ClickException(str(exc)) from None
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, _Terminated) as exc:
         bar.close()
-        click.echo(f"interrupted; finished runs are in {out} (continue with --resume)", err=True)
-        sys.exit(130)
+        what = "terminated" if isinstance(exc, _Terminated) else "interrupted"
+        click.echo(f"{what}; finished runs are in {out} (continue with --resume)", err=True)
+        sys.exit(EXIT_TERMINATED if isinstance(exc, _Terminated) else EXIT_INTERRUPTED)
     finally:
         bar.close()
-    click.echo(
-        f"{summary.ran} runs ({summary.skipped} skipped as done), {summary.errors} errors or "
-        f"timeouts, {summary.unsolved} unsolved -> {summary.out}"
-    )
+    click.echo(_describe(summary))
+    for failed in summary.failed_solvers:
+        click.echo(
+            f"error: {failed.solver} failed all its {failed.jobs} jobs: {failed.message}",
+            err=True,
+        )
+    if summary.failed_solvers:
+        sys.exit(EXIT_SOLVER_FAILED)
 
 
 @click.command(context_settings=CONTEXT)
@@ -300,7 +405,9 @@ def generate(
 def validate(suite_file: Path) -> None:
     """Check a suite file and the maps and scen files it names, without running anything.
 
-    Prints every problem as FILE:LINE: MESSAGE and exits 1 if there is any.
+    Once the schema holds, also checks that its jobs can start (solvers made, memory,
+    placement; what ``run`` checks first). Prints every problem as FILE:LINE: MESSAGE and
+    exits 1 if there is any.
 
     \b
     Example:
@@ -309,7 +416,7 @@ def validate(suite_file: Path) -> None:
     from mapfbench.scenario import check_suite
 
     try:
-        problems = check_suite(suite_file)
+        problems = check_suite(suite_file)  # the schema, then check_runnable's checks
     except (FormatError, OSError) as exc:
         problems = [str(exc)]
     for p in problems:

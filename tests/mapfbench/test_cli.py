@@ -30,7 +30,7 @@ def test_run_then_report_on_the_smoke_suite(tmp_path):
     assert "### Success rate" in res.output and "| scenario |" in res.output
     res = _invoke("report", str(out), "--format", "csv")
     assert res.exit_code == 0, res.output
-    assert res.output.splitlines()[0] == "scenario,solver,metric,mean,std,n"
+    assert res.output.splitlines()[0] == "scenario,solver,metric,mean,std,n,runs,successes"
 
 
 def test_run_refuses_to_overwrite_without_resume(tmp_path):

@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "scenarios" / "smoke.toml"
 BASELINE = ROOT / "scenarios" / "baselines" / "smoke"
 TIMING = {"plan_time_s", "step_time_ms_mean", "step_time_ms_max", "wall_time_s"}
+UNREACHED_S = 600.0
 
 ray = pytest.importorskip(
     "ray", reason="the ray backend's tests need Ray: pip install -e '.[ray]' (.ci/run does)"
@@ -72,10 +73,17 @@ def _jobs(n: int) -> list[Job]:
 
 
 def test_smoke_suite_on_ray_matches_the_local_baseline(local_ray, tmp_path):
-    summary = run_suite(load_suite(SMOKE), tmp_path / "ray", jobs=2, backend="ray")
+    # The suite's 10 s wall-clock limit cuts a slow job short on a loaded machine (a timeout
+    # row whose metrics are those of the steps it made): a time limit no job reaches makes
+    # this a test of determinism, not of the machine's speed.
+    summary = run_suite(
+        load_suite(SMOKE), tmp_path / "ray", jobs=2, backend="ray", time_limit=UNREACHED_S
+    )
     runs, agents = read_results(tmp_path / "ray")
     base_runs, base_agents = read_results(BASELINE)
     assert summary.ran == len(base_runs)
+    assert (runs["time_limit_s"] == UNREACHED_S).all()
+    runs, base_runs = (df.drop(columns="time_limit_s") for df in (runs, base_runs))
     pd.testing.assert_frame_equal(_strip(runs), _strip(base_runs))
     pd.testing.assert_frame_equal(_strip(agents), _strip(base_agents))
 
