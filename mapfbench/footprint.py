@@ -10,6 +10,7 @@ __all__ = [
     "BYTES_PER_AGENT_CELL",
     "BYTES_PER_CELL",
     "BYTES_PER_ENTITY_STEP",
+    "BYTES_PER_JOB",
     "FootprintError",
     "check_fits",
     "grid_bytes",
@@ -27,6 +28,11 @@ BYTES_PER_AGENT_CELL = 4
 
 BYTES_PER_ENTITY_STEP = 18
 """Per agent or dynamic obstacle and time step: a recorded cell (two int64) and actions."""
+
+
+BYTES_PER_JOB = 150
+"""A planned job (the runner lists every job up front): 140 bytes each, measured with
+``tracemalloc`` on a million jobs of the smoke suite."""
 
 
 class FootprintError(MapfbenchError, ValueError):

@@ -8,7 +8,13 @@ from pathlib import Path
 from typing import Any
 
 from mapfbench.errors import FormatError, MapfbenchError
-from mapfbench.footprint import FootprintError, check_fits, grid_bytes, run_bytes
+from mapfbench.footprint import (
+    BYTES_PER_JOB,
+    FootprintError,
+    check_fits,
+    grid_bytes,
+    run_bytes,
+)
 from mapfbench.formats import ScenEntry, check_scen_against_map
 from mapfbench.grid import Grid
 from mapfbench.scenario.build import build_problem, dynamic_count, file_scen, scenario_map
@@ -84,6 +90,16 @@ def runnable_problems(
     """
     ck.errors = []
     lines, made = _solver_problems(ck, suite, indices, solvers)
+    jobs = sum(
+        min(sc.instances, limit or sc.instances)
+        * len(solvers if solvers is not None else sc.solvers)
+        for sc in suite.scenarios
+    )
+    try:
+        check_fits(f"planning {jobs:,} jobs", jobs * BYTES_PER_JOB)
+    except FootprintError as exc:
+        ck.error(("suite",), str(exc))
+        return lines + [str(e) for e in ck.errors]
     for sc in suite.scenarios:
         w = ("scenario", indices[sc.name])
         empty = not solvers if solvers is not None else not sc.solvers and not provisional

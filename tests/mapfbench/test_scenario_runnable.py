@@ -203,6 +203,13 @@ def test_a_map_larger_than_memory_is_refused_before_it_is_generated(tmp_path, mo
     assert "GiB of memory; this machine has" in problem
 
 
+def test_more_jobs_than_memory_can_list_are_refused_before_any_is_planned(tmp_path):
+    path = _suite(tmp_path, GENERATED.replace('name = "a"', 'name = "a"\ninstances = 10000000000'))
+    (problem,) = _problems(path)
+    assert problem.startswith(f"{path}:1: planning 10,000,000,000 jobs would need about")
+    assert _problems(path, limit=3) == []  # --limit bounds what is planned
+
+
 @pytest.mark.parametrize(
     ("max_steps", "steps"),
     [("1000000000000", "1000000000000"), ("{manhattan_factor = 1e12}", "14000000000000")],
