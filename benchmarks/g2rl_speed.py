@@ -1,8 +1,11 @@
 """G2RL speed: inference per robot-step, training throughput, and where training time goes.
 
-Run: ``python benchmarks/g2rl_speed.py`` (about 2-3 minutes on the 2-core machine). Uses the
-paper's network (15x15 FOV, 4 frames, 32/64/128 kernels, LSTM 512, FC 512, 5 actions) and the
-paper's training setup (100x100 maps of the three families, batch 32, prioritized replay).
+Run: ``python benchmarks/g2rl_speed.py`` (about 2-3 minutes on the 2-core machine;
+``--quick``: every part on tiny inputs in seconds, for CI: a small network but for the
+shipped checkpoint's values, batches of 8 robots instead of 128, 20x20 training maps, one
+repeat). Uses the paper's network (15x15 FOV, 4 frames, 32/64/128 kernels, LSTM 512, FC 512,
+5 actions) and the paper's training setup (100x100 maps of the three families, batch 32,
+prioritized replay).
 
 1. Inference, one torch thread: milliseconds per robot-step for one robot (batch 1) and for
    128 robots in one batched forward pass. Paper (i7-8750H): 11-28 ms single-robot, 6.2 ms
@@ -28,6 +31,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch: no busy-wai
 import argparse
 import copy
 import cProfile
+import functools
 import pstats
 import statistics
 import tempfile
@@ -47,11 +51,14 @@ from g2rl.replay import PrioritizedReplay
 from g2rl.solver import G2RLPolicy
 from g2rl.train import train
 
-__all__ = ["main"]
+__all__ = ["filled_replay", "main"]
+
+PAPER_SINGLE_MS, PAPER_MULTI_MS = 11.0, 6.2
+"""The paper's ms per robot-step (i7-8750H): one robot, and per robot of a multi-robot step."""
 
 
-def _median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
+def _median_ms(fn: Callable[[], object], repeats: int) -> float:
+    for _ in range(min(3, repeats)):  # warm-up calls
         fn()
     times = []
     for _ in range(repeats):
@@ -61,13 +68,13 @@ def _median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float
     return 1e3 * statistics.median(times)
 
 
-def inference(config: G2RLConfig, repeats: int) -> None:
+def inference(config: G2RLConfig, repeats: int, robots: int) -> None:
     torch.set_num_threads(1)
     net = G2RLNet(config).eval()
     shape = (config.input_frames, config.fov, config.fov, 4)
-    print(f"paper network: {count_parameters(net):,} parameters, feature map {net.feature_shape}")
+    print(f"network: {count_parameters(net):,} parameters, feature map {net.feature_shape}")
     print("1. inference, 1 thread (uint8 states, torch.inference_mode)")
-    for batch in (1, 128):
+    for batch in (1, robots):
         x = torch.randint(0, 256, (batch, *shape), dtype=torch.uint8)
 
         def forward(x: torch.Tensor = x) -> torch.Tensor:
@@ -82,14 +89,14 @@ def inference(config: G2RLConfig, repeats: int) -> None:
         )
 
 
-def symmetric_inference(repeats: int) -> None:
-    print("   the solver's values (G2RLPolicy._q_values, shipped g2rl.pt), 1 thread:")
+def symmetric_inference(repeats: int, robots: int) -> None:
+    print("   the solver's values (G2RLPolicy.q_values, shipped g2rl.pt), 1 thread:")
     for k in (1, 8):
         policy = G2RLPolicy(symmetries=k)
         shape = (policy.config.input_frames, policy.config.fov, policy.config.fov, 4)
-        for batch, paper in ((1, 11.0), (128, 6.2)):
+        for batch, paper in ((1, PAPER_SINGLE_MS), (robots, PAPER_MULTI_MS)):
             states = np.random.default_rng(0).integers(0, 2, (batch, *shape), dtype=np.uint8)
-            ms = _median_ms(lambda s=states, p=policy: p._q_values(s), repeats)
+            ms = _median_ms(functools.partial(policy.q_values, states), repeats)
             per = ms / batch
             print(
                 f"   symmetries={k}, {batch:>3} robots: {ms:8.2f} ms per step, {per:6.3f} ms per"
@@ -97,20 +104,30 @@ def symmetric_inference(repeats: int) -> None:
             )
 
 
-def update_breakdown(config: G2RLConfig, repeats: int) -> dict[int, float]:
-    """Median ms of each part of one DDQN update, at 1 and 2 threads; returns totals."""
-    rng = np.random.default_rng(0)
-    replay = PrioritizedReplay.from_config(config.replace(replay_capacity=4096))
-    shape = (config.input_frames, config.fov, config.fov, 4)
-    for _ in range(16):  # 4096 random transitions (values do not matter for timing)
-        k = 256
+def filled_replay(
+    config: G2RLConfig, transitions: int, rng: np.random.Generator
+) -> PrioritizedReplay:
+    """A replay of ``transitions`` random transitions (values do not matter for timing)."""
+    replay = PrioritizedReplay.from_config(config.replace(replay_capacity=transitions))
+    while len(replay) < transitions:
+        k = min(256, transitions - len(replay))
         replay.add(
-            rng.integers(0, 256, size=(k, *shape), dtype=np.uint8),
-            rng.integers(0, 5, size=k),
+            rng.integers(0, 256, size=(k, *replay.state_shape), dtype=np.uint8),
+            rng.integers(0, config.n_actions, size=k),
             rng.normal(size=k),
-            rng.integers(0, 256, size=(k, *shape[1:]), dtype=np.uint8),
+            rng.integers(0, 256, size=(k, *replay.state_shape), dtype=np.uint8),
             rng.random(k) < 0.05,
+            rng.integers(1, config.n_step + 1, size=k),
         )
+    return replay
+
+
+def update_breakdown(config: G2RLConfig, repeats: int, transitions: int) -> dict[int, float]:
+    """Median ms of each part of one DDQN update, at 1 and 2 threads; returns totals.
+
+    The parts are those of :func:`g2rl.ddqn.ddqn_update`, timed one by one."""
+    rng = np.random.default_rng(0)
+    replay = filled_replay(config, transitions, rng)
     online = G2RLNet(config)
     target = copy.deepcopy(online)
     opt = torch.optim.RMSprop(online.parameters(), lr=config.learning_rate)
@@ -123,7 +140,8 @@ def update_breakdown(config: G2RLConfig, repeats: int) -> dict[int, float]:
     for threads in (1, 2):
         torch.set_num_threads(threads)
         parts: dict[str, list[float]] = {p: [] for p in ("sample", "targets", "fwd", "bwd", "opt")}
-        for i in range(repeats + 3):
+        warm = min(3, repeats)
+        for i in range(repeats + warm):
             t0 = time.perf_counter()
             b = replay.sample(config.batch_size, 0.4, rng)
             t1 = time.perf_counter()
@@ -134,6 +152,7 @@ def update_breakdown(config: G2RLConfig, repeats: int) -> dict[int, float]:
                 torch.from_numpy(b.next_state),
                 torch.from_numpy(b.terminal),
                 config.gamma,
+                torch.from_numpy(b.horizon),
             )
             t2 = time.perf_counter()
             q = online(torch.from_numpy(b.state)).gather(1, torch.from_numpy(b.action)[:, None])
@@ -146,7 +165,7 @@ def update_breakdown(config: G2RLConfig, repeats: int) -> dict[int, float]:
             opt.step()
             replay.update_priorities(b.idx, (y - q.squeeze(1)).detach().double().numpy())
             t5 = time.perf_counter()
-            if i >= 3:
+            if i >= warm:
                 for name, dt in zip(
                     parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True
                 ):
@@ -266,11 +285,19 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=2_000, help="warm-up steps of the run")
     parser.add_argument("--learn", type=int, default=1_600, help="learning steps of the run")
     parser.add_argument("--profile-steps", type=int, default=300, help="env steps to profile")
+    parser.add_argument("--quick", action="store_true", help="tiny inputs, seconds (CI)")
     args = parser.parse_args()
     config = G2RLConfig()
-    inference(config, args.repeats)
-    symmetric_inference(max(3, args.repeats // 5))
-    update_breakdown(config, args.repeats)
+    robots, transitions = 128, 4096
+    if args.quick:
+        args.repeats, args.warmup, args.learn, args.profile_steps = 1, 64, 16, 5
+        robots, transitions = 8, 256
+        config = config.replace(
+            map_size=20, envs=4, batch_size=8, conv_channels=(8, 16, 32), lstm_units=64, fc_units=64
+        )
+    inference(config, args.repeats, robots)
+    symmetric_inference(max(1 if args.quick else 3, args.repeats // 5), robots)
+    update_breakdown(config, args.repeats, transitions)
     print("   environment:")
     env_profile(config, args.profile_steps)
     throughput(config, args.warmup, args.learn)

@@ -1,6 +1,7 @@
 """Decision time of Discrete-ORCA per robot-step on the paper's multi-robot instances.
 
-Run: ``python benchmarks/orca_step.py [--instances N] [--solver-args k=v,...]``. For each
+Run: ``python benchmarks/orca_step.py [--instances N] [--solver-args k=v,...]`` (``--quick``:
+the first 5 steps of one instance per scenario, seconds, for CI). For each
 scenario of ``scenarios/paper/multi.toml`` (40x40 regular with 32 robots, random with 64,
 free with 128) it runs the policy on the first N instances as the runner does and times
 ``act()`` (half-planes built with numpy for all robots at once, then one small linear
@@ -30,9 +31,13 @@ from mapfbench.scenario import build_problem, load_suite
 from mapfbench.sim import Simulator
 from mapfbench.solvers import parse_spec
 
+__all__ = ["main", "measure"]
+
 SUITE = Path(__file__).resolve().parent.parent / "scenarios" / "paper" / "multi.toml"
 PAPER_MS = {"regular-32": 2.064, "random-64": 1.233, "free-128": 1.480}
 """Discrete-ORCA computing time (ms) in the paper's multi-robot table."""
+QUICK_STEPS = 5
+"""Steps of each run in ``--quick`` mode."""
 
 
 class _SolveTimer:
@@ -54,7 +59,10 @@ class _SolveTimer:
         return out
 
 
-def measure(scenario_name: str, instances: int, kwargs: dict[str, Any]) -> dict[str, float]:
+def measure(
+    scenario_name: str, instances: int, kwargs: dict[str, Any], max_steps: int | None = None
+) -> dict[str, float]:
+    """The figures of the module doc for one scenario; ``max_steps``: at most that many a run."""
     suite = load_suite(SUITE)
     scenario = next(s for s in suite.scenarios if s.name == scenario_name)
     per_robot_ms: list[float] = []
@@ -63,14 +71,14 @@ def measure(scenario_name: str, instances: int, kwargs: dict[str, Any]) -> dict[
     total = 0.0
     fallbacks = 0
     timer = _SolveTimer()
-    orca_module.solve_lists = timer
+    orca_module.solve_lists = timer  # type: ignore[assignment]
     try:
         for index in range(instances):
             problem = build_problem(suite, scenario, index)
             policy = DiscreteORCA(**kwargs)
             policy.reset(problem)
             sim = Simulator(problem)
-            while not sim.done:
+            while not sim.done and (max_steps is None or sim.t < max_steps):
                 obs = sim.observe(policy.observability, policy.radius)
                 active = int(sim.active.sum())
                 t0 = time.perf_counter()
@@ -97,11 +105,15 @@ def measure(scenario_name: str, instances: int, kwargs: dict[str, Any]) -> dict[
     }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--instances", type=int, default=5, help="instances per scenario")
     parser.add_argument("--solver-args", default="", help="DiscreteORCA parameters, k=v,...")
-    args = parser.parse_args()
+    parser.add_argument("--quick", action="store_true", help="5 steps of 1 instance each (CI)")
+    args = parser.parse_args(argv)
+    steps = QUICK_STEPS if args.quick else None
+    if args.quick:
+        args.instances = 1
     kwargs = parse_spec(f"orca:{args.solver_args}").kwargs() if args.solver_args else {}
     print(f"Discrete-ORCA {kwargs or '(defaults)'}, {args.instances} instances per scenario")
     print(
@@ -109,7 +121,7 @@ def main() -> None:
         f"{'paper':>6} {'LP share':>8} {'constr/robot':>12} {'fallback%':>9} {'robot-steps':>11}"
     )
     for name, paper in PAPER_MS.items():
-        r = measure(name, args.instances, kwargs)
+        r = measure(name, args.instances, kwargs, steps)
         print(
             f"{name:<12} {r['ms_mean']:>13.3f} {r['ms_p95']:>6.3f} {r['ms_weighted']:>9.3f} "
             f"{r['ms_per_step']:>8.3f} {paper:>6.3f} {100 * r['solve_share']:>7.0f}% "

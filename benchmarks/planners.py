@@ -1,7 +1,8 @@
 """Planner speed: CBS, ECBS (w = 1.3 and 1.03) and HCA* on libMultiRobotPlanning-like instances.
 
 Run ``python benchmarks/planners.py`` (default: 2 instances per size, 60 s limit, under
-about 5 minutes on a shared 2-core machine). Instances follow libMultiRobotPlanning's
+about 5 minutes on a shared 2-core machine; ``--quick``: one instance of 10 agents per
+solver, seconds, for CI). Instances follow libMultiRobotPlanning's
 benchmark: a 32x32 grid with 204 random obstacle cells (about 20%, the largest free
 component kept connected), agents that stay at their goals, random distinct starts and
 goals. For 10, 20, 30, 50 and 100 agents it prints, per solver, the instances solved
@@ -240,7 +241,10 @@ def main(argv: list[str] | None = None) -> int:
         metavar="K",
         help="also run K instances per map of the paper's multi-robot suite",
     )
+    ap.add_argument("--quick", action="store_true", help="1 instance of 10 agents (CI)")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.instances, args.sizes, args.time_limit = 1, [SIZES[0]], 30.0
     if args.instances is None:
         args.instances = 10 if args.full else 2
     print(

@@ -1,6 +1,7 @@
 """Shortest-path speed: mapfbench distance maps and A* against networkx on a random map.
 
-Run ``python benchmarks/shortest_paths.py`` (a few seconds). On a 15% random 100x100 map it
+Run ``python benchmarks/shortest_paths.py`` (a few seconds; ``--quick``: a 30x30 map, 5 pairs
+at distance 20, one repeat, for CI). On a 15% random 100x100 map it
 times (a) a full distance map from one cell, ``Grid.distance_map`` against
 ``networkx.single_source_shortest_path_length`` on ``grid_2d_graph`` minus the blocked
 nodes, and (b) A* queries between pairs at Manhattan distance 100, ``mapfbench.search.astar``
@@ -51,7 +52,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pairs", type=int, default=50, help="A* query pairs (50)")
     ap.add_argument("--repeats", type=int, default=7, help="repeats per measurement (7)")
     ap.add_argument("--seed", type=int, default=0, help="map and pair seed (0)")
+    ap.add_argument("--quick", action="store_true", help="30x30, 5 pairs at 20, 1 repeat (CI)")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.size, args.manhattan, args.pairs, args.repeats = 30, 20, 5, 1
 
     rng = np.random.default_rng(args.seed)
     grid = random_map(args.size, args.size, args.density, rng)

@@ -3,6 +3,7 @@
 Usage::
 
     python scripts/collision_runs.py runs/single-replanning runs/single-g2rl
+    python scripts/collision_runs.py --quick   # seconds: a one-run results directory of its own
 
 Reads ``agents.parquet`` of each results directory (the ``actions`` the simulator executed and
 the ``intended`` ones the policy chose) and prints, per solver and scenario (and over all the
@@ -15,15 +16,17 @@ move step after step (a greedy policy whose state does not change repeats its ac
 from __future__ import annotations
 
 import argparse
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _quick import tiny_results
 
 from mapfbench.grid import IDLE
 from mapfbench.metrics import decode_actions
 
-__all__ = ["collision_runs", "main", "summarize_dir"]
+__all__ = ["collision_runs", "main", "print_table", "summarize_dir"]
 
 
 def collision_runs(executed: np.ndarray, intended: np.ndarray) -> list[int]:
@@ -80,12 +83,24 @@ def summarize_dir(path: Path, long: int) -> pd.DataFrame:
     )
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("dirs", nargs="+", type=Path, help="results directories")
+    parser.add_argument("dirs", nargs="*", type=Path, help="results directories")
     parser.add_argument("--long", type=int, default=10, help="a long run has this many")
-    args = parser.parse_args()
-    table = pd.concat([summarize_dir(d, args.long) for d in args.dirs], ignore_index=True)
+    parser.add_argument("--quick", action="store_true", help="on a tiny run of its own (CI)")
+    args = parser.parse_args(argv)
+    if args.quick:
+        with tempfile.TemporaryDirectory() as tmp:
+            print_table([tiny_results(Path(tmp) / "results", ["global-replanning"])], args.long)
+        return
+    if not args.dirs:
+        parser.error("give one or more results directories, or --quick")
+    print_table(args.dirs, args.long)
+
+
+def print_table(dirs: list[Path], long: int) -> None:
+    """The markdown table of :func:`summarize_dir` over ``dirs``."""
+    table = pd.concat([summarize_dir(d, long) for d in dirs], ignore_index=True)
     cols = list(table.columns)
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))

@@ -3,6 +3,7 @@
 Usage::
 
     python scripts/g2rl_greedy_diagnosis.py runs/g2rl-main/policy.pt --episodes 32
+    python scripts/g2rl_greedy_diagnosis.py --quick   # seconds: shipped g2rl.pt, 20x20 maps
 
 Prints the end reasons (goal / guidance lost / N_m), the count of each action, the mean
 Q-value of each action and the mean max-min spread of the Q-values, and the first episodes
@@ -21,22 +22,35 @@ import collections
 
 import numpy as np
 import torch
+from _quick import QUICK_MAP_SIZE, shipped_checkpoint
 
 from g2rl.train import EVAL_SEED_OFFSET, _training_env, load_policy
 from mapfbench.grid import ACTION_NAMES
 
+__all__ = ["main"]
 
-def main() -> None:
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("policy", help="policy.pt / policy_best.pt / shipped .pt file")
+    parser.add_argument("policy", nargs="?", help="policy.pt / policy_best.pt / shipped .pt file")
     parser.add_argument("--episodes", type=int, default=32)
     parser.add_argument("--envs", type=int, default=16)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--show", type=int, default=10, help="episodes to list")
-    args = parser.parse_args()
+    parser.add_argument(
+        "--quick", action="store_true", help="shipped g2rl.pt, 2 episodes on 20x20 maps (CI)"
+    )
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.policy = args.policy or shipped_checkpoint()
+        args.episodes, args.envs, args.show = 2, 2, 2
+    elif args.policy is None:
+        parser.error("give a policy file, or --quick")
     torch.set_num_threads(args.threads)
     model, config = load_policy(args.policy)
     model.eval()
+    if args.quick:
+        config = config.replace(map_size=QUICK_MAP_SIZE)
     env = _training_env(config, config.seed + EVAL_SEED_OFFSET, args.envs)
     state = env.reset()
     ends: collections.Counter[str] = collections.Counter()

@@ -3,6 +3,7 @@
 Usage::
 
     python scripts/near_goal_actions.py POLICY... [--steps 800] [--seed 4242] [--radius 8]
+    python scripts/near_goal_actions.py --quick   # seconds: shipped g2rl.pt, 20x20 maps
 
 Each policy plays ``--steps`` greedy steps in 8 training environments whose goals are all
 drawn within ``--radius`` cells of the start (``near_goal_share = 1``, so most steps are
@@ -27,6 +28,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np
 import pandas as pd
 import torch
+from _quick import QUICK_MAP_SIZE, shipped_checkpoint
 
 from g2rl.env import TrainingEnv
 from g2rl.solver import load_checkpoint
@@ -76,15 +78,24 @@ def near_goal_actions(model: torch.nn.Module, env: TrainingEnv, steps: int) -> d
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("policies", nargs="+")
+    parser.add_argument("policies", nargs="*")
     parser.add_argument("--steps", type=int, default=800)
     parser.add_argument("--seed", type=int, default=4242)
     parser.add_argument("--radius", type=int, default=8)
+    parser.add_argument(
+        "--quick", action="store_true", help="shipped g2rl.pt, 40 steps on 20x20 maps (CI)"
+    )
     args = parser.parse_args(argv)
+    sizes: dict[str, int] = {}
+    if args.quick:
+        args.policies = args.policies or [shipped_checkpoint()]
+        args.steps, sizes = 40, {"map_size": QUICK_MAP_SIZE}
+    elif not args.policies:
+        parser.error("give one or more policy files, or --quick")
     rows = []
     for path in args.policies:
         model, config = load_checkpoint(path, "cpu")
-        near = config.replace(near_goal_share=1.0, near_goal_radius=args.radius)
+        near = config.replace(near_goal_share=1.0, near_goal_radius=args.radius, **sizes)
         rows.append(
             {
                 "policy": path,

@@ -3,6 +3,7 @@
 Usage::
 
     python scripts/obstacle_ties.py SUITE OUT SCENARIO[,SCENARIO...] SOLVER[;SOLVER...]
+    python scripts/obstacle_ties.py --quick   # seconds: one smoke instance, global re-planning
 
 An experiment, not a world of the benchmark: each obstacle follows a shortest path from its
 start to its goal that avoids the other obstacles' starts (docs/semantics.md, "Dynamic
@@ -19,10 +20,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
+from _quick import SMOKE, tiny_suite
 
 import mapfbench.dynamic
 from mapfbench.grid import Grid
@@ -58,12 +62,23 @@ def random_trajectories(grid: Grid, starts: np.ndarray, goals: np.ndarray) -> li
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("suite")
-    parser.add_argument("out")
-    parser.add_argument("scenarios", help="comma-separated scenario names")
-    parser.add_argument("solvers", help="solver specs separated by ';'")
+    parser.add_argument("suite", nargs="?")
+    parser.add_argument("out", nargs="?")
+    parser.add_argument("scenarios", nargs="?", help="comma-separated scenario names")
+    parser.add_argument("solvers", nargs="?", help="solver specs separated by ';'")
+    parser.add_argument(
+        "--quick", action="store_true", help="one instance of the smoke suite's first scenario"
+    )
     args = parser.parse_args(argv)
     mapfbench.dynamic._trajectories = random_trajectories
+    if args.quick:
+        with tempfile.TemporaryDirectory() as tmp:
+            suite = tiny_suite(SMOKE)
+            spec = parse_spec("global-replanning")
+            print(run_suite(suite, Path(tmp) / "results", solvers=[spec], jobs=1))
+        return
+    if args.solvers is None:
+        parser.error("give SUITE OUT SCENARIOS SOLVERS, or --quick")
     suite = load_suite(args.suite)
     names = set(args.scenarios.split(","))
     kept = tuple(s for s in suite.scenarios if s.name in names)

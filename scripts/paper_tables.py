@@ -5,6 +5,7 @@ Usage::
     python scripts/paper_tables.py single results/single
     python scripts/paper_tables.py unseen results/unseen
     python scripts/paper_tables.py multi results/multi
+    python scripts/paper_tables.py [TABLE] --quick   # seconds: one run of the table's suite
 
 The paper's figures come from ``scenarios/paper/published/`` of this repository (or
 ``--paper DIR``); its README says which table each file holds.
@@ -14,16 +15,18 @@ from __future__ import annotations
 
 import argparse
 import math
+import tempfile
 from pathlib import Path
 
 import pandas as pd
+from _quick import PAPER_SUITES, tiny_results
 
 from mapfbench.report import summarize
 
 __all__ = ["main"]
 
-# the repository root is the parent of scripts/
-PAPER = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "published"
+PAPER = PAPER_SUITES / "published"
+"""The paper's published figures, shipped in the repository."""
 
 
 def _ours(dirs: list[str]) -> pd.DataFrame:
@@ -124,20 +127,36 @@ def multi(dirs: list[str], paper: Path) -> str:
     return "\n".join(out) + "\n"
 
 
-def main() -> None:
+TABLES = {"single": single, "unseen": unseen, "multi": multi}
+"""Each table's name and the function that writes it."""
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("table", choices=["single", "unseen", "multi"])
-    parser.add_argument("results", nargs="+", help="results directories (mapfbench run --out)")
+    parser.add_argument("table", nargs="?", choices=list(TABLES), help="single, unseen or multi")
+    parser.add_argument("results", nargs="*", help="results directories (mapfbench run --out)")
     parser.add_argument(
         "--paper",
         type=Path,
         default=PAPER,
         help="directory of the paper's published figures (default: %(default)s)",
     )
-    args = parser.parse_args()
-    print(
-        {"single": single, "unseen": unseen, "multi": multi}[args.table](args.results, args.paper)
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="the table (default single) on one global re-planning run of its suite (CI)",
     )
+    args = parser.parse_args(argv)
+    table = TABLES[args.table or "single"]
+    if args.quick:
+        with tempfile.TemporaryDirectory() as tmp:
+            suite = PAPER_SUITES / f"{args.table or 'single'}.toml"
+            out = tiny_results(Path(tmp) / "results", ["global-replanning"], path=suite)
+            print(table([str(out)], args.paper))
+        return
+    if args.table is None or not args.results:
+        parser.error("give the table and one or more results directories, or --quick")
+    print(table(args.results, args.paper))
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 Usage::
 
     python scripts/stalled_robots.py results/multi-g2rl [--window 30]
+    python scripts/stalled_robots.py --quick   # seconds: runs cut short, in a directory of its own
 
 For every robot of a results directory that did not reach its goal, the last ``--window``
 steps of its executed and chosen actions (``agents.parquet``) are classed as *pushing* (more
@@ -16,16 +17,19 @@ from __future__ import annotations
 
 import argparse
 import collections
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
+from _quick import tiny_results
 
 from mapfbench.grid import IDLE
 from mapfbench.metrics import decode_actions, replay_actions
 from mapfbench.report import load_results
 
-__all__ = ["classify", "distance_left", "main"]
+__all__ = ["classify", "distance_left", "main", "stalled_table"]
 
 
 def classify(
@@ -52,10 +56,23 @@ def distance_left(start: tuple[int, int], executed: np.ndarray, goal: tuple[int,
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("results", nargs="+")
+    parser.add_argument("results", nargs="*")
     parser.add_argument("--window", type=int, default=30)
+    parser.add_argument("--quick", action="store_true", help="on tiny runs of its own (CI)")
     args = parser.parse_args(argv)
-    agents = load_results(args.results).agents
+    if args.quick:  # a step limit of 6: the robots cannot arrive
+        with tempfile.TemporaryDirectory() as tmp:
+            out = tiny_results(Path(tmp) / "results", ["global-replanning"], max_steps=6)
+            print(stalled_table([str(out)], args.window))
+        return
+    if not args.results:
+        parser.error("give one or more results directories, or --quick")
+    print(stalled_table(args.results, args.window))
+
+
+def stalled_table(results: list[str], window: int) -> str:
+    """The table the module doc describes, over the results directories ``results``."""
+    agents = load_results(results).agents
     left = agents[~agents["reached"].astype(bool)]
     counts: dict[tuple[str, str], collections.Counter[str]] = collections.defaultdict(
         collections.Counter
@@ -65,7 +82,7 @@ def main(argv: list[str] | None = None) -> None:
     for r in records:
         start = (int(r["start_row"]), int(r["start_col"]))
         executed = decode_actions(str(r["actions"]))
-        kind = classify(start, executed, decode_actions(str(r["intended"])), args.window)
+        kind = classify(start, executed, decode_actions(str(r["intended"])), window)
         d = distance_left(start, executed, (int(r["goal_row"]), int(r["goal_col"])))
         for key in ((str(r["solver"]), str(r["scenario"])), (str(r["solver"]), "(all)")):
             counts[key][kind] += 1
@@ -80,7 +97,7 @@ def main(argv: list[str] | None = None) -> None:
         }
         for (s, sc), c in sorted(counts.items())
     ]
-    print(pd.DataFrame(rows).to_string(index=False))
+    return pd.DataFrame(rows).to_string(index=False)
 
 
 if __name__ == "__main__":

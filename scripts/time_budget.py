@@ -3,6 +3,7 @@
 Usage::
 
     python scripts/time_budget.py results/single-g2rl [results/single ...] [--waits]
+    python scripts/time_budget.py --quick   # seconds: G2RL runs cut short, with --waits
 
 Every step of every robot of the results directories (``agents.parquet``, the executed and
 the chosen actions) is one of: a move that brings it closer to its goal (Manhattan), a move
@@ -19,17 +20,19 @@ from __future__ import annotations
 
 import argparse
 import collections
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _quick import tiny_results
 
 from mapfbench.grid import IDLE
 from mapfbench.metrics import decode_actions, replay_actions
 from mapfbench.replay import load_replay
 from mapfbench.report import load_results
 
-__all__ = ["classify_waits", "main", "step_kinds"]
+__all__ = ["classify_waits", "main", "step_kinds", "time_budget"]
 
 KINDS = ("toward", "away", "waited", "rolled_back")
 
@@ -80,12 +83,25 @@ def classify_waits(directory: Path, row: pd.Series) -> collections.Counter[str]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("results", nargs="+")
+    parser.add_argument("results", nargs="*")
     parser.add_argument("--waits", action="store_true", help="class the failed runs' waits")
+    parser.add_argument("--quick", action="store_true", help="on tiny runs of its own (CI)")
     args = parser.parse_args(argv)
-    agents = load_results(args.results).agents
+    if args.quick:  # G2RL (it records its guidance) with 8 steps: one robot cannot arrive
+        with tempfile.TemporaryDirectory() as tmp:
+            out = tiny_results(Path(tmp) / "results", ["g2rl:symmetries=1"], max_steps=8)
+            time_budget([str(out)], waits=True)
+        return
+    if not args.results:
+        parser.error("give one or more results directories, or --quick")
+    time_budget(args.results, args.waits)
+
+
+def time_budget(results: list[str], waits: bool) -> None:
+    """Print the table of the module doc over ``results``; with ``waits`` the waits too."""
+    agents = load_results(results).agents
     if "intended" not in agents.columns:
-        raise SystemExit(f"{args.results}: agents.parquet has no 'intended' column")
+        raise SystemExit(f"{results}: agents.parquet has no 'intended' column")
     rows = []
     for a in agents.to_dict("records"):
         chosen = decode_actions(str(a["intended"]))
@@ -108,12 +124,12 @@ def main(argv: list[str] | None = None) -> None:
     summary = table[["steps", *KINDS]].mean().round(1)
     summary.insert(0, "robots", table.size())
     print(summary.to_string())
-    if not args.waits:
+    if not waits:
         return
     counts: dict[tuple[str, str], collections.Counter[str]] = collections.defaultdict(
         collections.Counter
     )
-    for directory in args.results:
+    for directory in results:
         runs = pd.read_parquet(Path(directory) / "agents.parquet")
         failed = runs[~runs["reached"].astype(bool)]
         for _, row in failed.iterrows():

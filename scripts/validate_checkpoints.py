@@ -4,6 +4,7 @@ Usage::
 
     python scripts/validate_checkpoints.py g2rl/checkpoints/g2rl.pt runs/a/policy-70000.pt \
         --out runs/validation --limit 20
+    python scripts/validate_checkpoints.py --quick   # seconds: the shipped g2rl.pt, one run
 
 Runs the suite's scenarios (default ``scenarios/paper/single.toml``: the paper's maps,
 Manhattan distances and time-out of twice the Manhattan distance) with the suite seed replaced
@@ -21,18 +22,21 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import argparse
+import dataclasses
+import tempfile
 from pathlib import Path
 
 import pandas as pd
+from _quick import PAPER_SUITES, shipped_checkpoint, tiny_suite
 
 from mapfbench.report import load_results
 from mapfbench.runner import run_suite
-from mapfbench.scenario import load_suite
+from mapfbench.scenario import Suite, load_suite
 from mapfbench.solvers import parse_spec
 
-__all__ = ["main", "validation_table"]
+__all__ = ["main", "validate", "validation_table"]
 
-SINGLE = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "single.toml"
+SINGLE = PAPER_SUITES / "single.toml"
 
 
 def validation_table(runs: pd.DataFrame, scenarios: list[str] | None = None) -> pd.DataFrame:
@@ -57,7 +61,7 @@ def validation_table(runs: pd.DataFrame, scenarios: list[str] | None = None) -> 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoints", nargs="+", help="policy.pt / shipped .pt files")
+    parser.add_argument("checkpoints", nargs="*", help="policy.pt / shipped .pt files")
     parser.add_argument("--suite", default=str(SINGLE))
     parser.add_argument("--seed", type=int, default=31337, help="replaces the suite's seed")
     parser.add_argument("--limit", type=int, default=20, help="instances per scenario")
@@ -65,12 +69,32 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--params", default="", help="more solver parameters, as in backoff=0 or backoff=0,seed=1"
     )
-    parser.add_argument("--out", required=True, help="results directory (resumed if present)")
+    parser.add_argument("--out", help="results directory (resumed if present); required")
     parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="the shipped g2rl.pt (symmetries=1) on one instance of the smoke suite (CI)",
+    )
     args = parser.parse_args(argv)
-    suite = load_suite(args.suite, seed=args.seed)
-    base = load_suite(args.suite)
-    if args.seed == base.seed:
+    if args.quick:
+        with tempfile.TemporaryDirectory() as tmp:
+            base = tiny_suite()
+            args.checkpoints = args.checkpoints or [shipped_checkpoint()]
+            args.params, args.limit = args.params or "symmetries=1", 1
+            args.out = str(Path(tmp) / "validation")
+            validate(parser, args, dataclasses.replace(base, seed=args.seed), base.seed)
+        return
+    if not args.checkpoints or not args.out:
+        parser.error("give one or more checkpoints and --out, or --quick")
+    validate(parser, args, load_suite(args.suite, seed=args.seed), load_suite(args.suite).seed)
+
+
+def validate(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, suite: Suite, base_seed: int
+) -> None:
+    """Run ``suite`` (the seed replaced) for each checkpoint of ``args``; print the table."""
+    if args.seed == base_seed:
         parser.error(f"--seed {args.seed} is the suite's own seed: validate on other pairs")
     for path in args.checkpoints:
         if not Path(path).is_file():
