@@ -7,17 +7,17 @@ obstacles. Agents take uniformly random actions and stay on their goals.
 
 Peer figure, measured in the same run: POGEMA (``pip install pogema``; never a dependency of
 this package; pogema 1.4.0 pins ``numpy<=1.26.4`` and ``pydantic<=1.9.1``, so install it in a
-virtual environment of its own that sees this one's packages (``python -m venv --system-site-
-packages``), there ``pip install --no-deps pogema==1.4.0 "pydantic<2" gymnasium==0.28.1 jax-
-jumpy farama-notifications`` (numpy 2 works with it), and run the benchmark with that
-environment's python) on case (b)'s sizes, 64 agents on a 40x40 random map of density 0.15 with
-``obs_radius = 7`` (15x15 observations), agents staying on their targets (``on_target =
-"nothing"``, as ``at_goal = "stay"`` here), its default collision system. POGEMA's step builds
-every agent's observation, so it is compared with our step plus the 15x15 local windows of every
-agent (``observe("local", 7).windows()``), like with like: the two are measured in turn,
-``--rounds`` times each (a quarter of ``--steps`` a round), and the best round of each is
-compared, so a load that comes and goes on a shared machine weighs on both alike. Without POGEMA
-the benchmark says so and prints no ratio.
+virtual environment of its own that sees this one's packages (``python -m venv
+--system-site-packages``), there ``pip install --no-deps pogema==1.4.0 "pydantic<2"
+gymnasium==0.28.1 jax-jumpy farama-notifications`` (numpy 2 works with it), and run the
+benchmark with that environment's python) on case (b)'s sizes, 64 agents on a 40x40 random map
+of density 0.15 with ``obs_radius = 7`` (15x15 observations), agents staying on their targets
+(``on_target = "nothing"``, as ``at_goal = "stay"`` here), its default collision system.
+POGEMA's step builds every agent's observation, so it is compared with our step plus the 15x15
+local windows of every agent (``observe("local", 7).windows()``), like with like: the two are
+measured in turn, ``--rounds`` times each (a quarter of ``--steps`` a round), and the best round
+of each is compared, so a load that comes and goes on a shared machine weighs on both alike.
+Without POGEMA the benchmark says so and prints no ratio.
 """
 
 from __future__ import annotations
