@@ -18,6 +18,7 @@ from tests.baselines.instances import problem_of, soon, sum_of_costs
 # -- against the brute-force joint search ------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_cost_equals_the_brute_force_optimum_on_tiny_instances(at_goal):
     rng = np.random.default_rng(2024 if at_goal == "stay" else 2025)

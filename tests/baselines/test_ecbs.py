@@ -48,6 +48,7 @@ def test_cost_within_w_of_cbs_and_lower_bound_below_the_optimum(at_goal, w):
     assert checked >= 10
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_bound_one_is_optimal_on_tiny_instances(at_goal):
     rng = np.random.default_rng(99 if at_goal == "stay" else 98)

@@ -132,6 +132,7 @@ def test_select_actions_greedy_random_and_mixed() -> None:
 
 
 # -- learning --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_learner_reaches_the_goal_where_a_random_policy_does_not(tmp_path: Path) -> None:
     train(SMALL, tmp_path, progress=False)
     model, config = load_policy(tmp_path)
@@ -145,6 +146,7 @@ def test_learner_reaches_the_goal_where_a_random_policy_does_not(tmp_path: Path)
     assert curve["success_rate"].iloc[-1] > curve["success_rate"].iloc[0]
 
 
+@pytest.mark.slow
 def test_learner_with_symmetry_augmentation_reaches_the_goal(tmp_path: Path) -> None:
     config = SMALL.replace(augment_symmetry=True)
     train(config, tmp_path, progress=False)
@@ -170,6 +172,7 @@ def _assert_same_tensors(a: dict[str, Any], b: dict[str, Any]) -> None:
         torch.testing.assert_close(a[key], b[key], rtol=0, atol=0, msg=key)
 
 
+@pytest.mark.slow
 def test_resume_continues_exactly(tmp_path: Path) -> None:
     config = QUICK.replace(eval_every=120, eval_episodes=4)  # evaluations must not disturb it
     whole, split = tmp_path / "whole", tmp_path / "split"
@@ -244,6 +247,7 @@ def test_keep_policies_keeps_the_policy_of_every_checkpoint(tmp_path: Path) -> N
     load_policy(kept[0])
 
 
+@pytest.mark.slow
 def test_greedy_evaluations_go_to_the_curve_and_keep_the_best_policy(tmp_path: Path) -> None:
     train(QUICK.replace(eval_every=120, eval_episodes=8), tmp_path, progress=False)
     curve = pd.read_csv(tmp_path / CURVE_CSV).set_index("step")
@@ -255,6 +259,7 @@ def test_greedy_evaluations_go_to_the_curve_and_keep_the_best_policy(tmp_path: P
     assert best["eval"]["success_rate"] == evaluated.max()
 
 
+@pytest.mark.slow
 def test_target_network_is_a_separate_copy_synced_on_schedule(tmp_path: Path) -> None:
     train(QUICK.replace(target_sync_every=1), tmp_path / "every", progress=False)
     ckpt = _checkpoint(tmp_path / "every")
@@ -269,6 +274,7 @@ def test_target_network_is_a_separate_copy_synced_on_schedule(tmp_path: Path) ->
     assert all(changed)  # while the online network learned
 
 
+@pytest.mark.slow
 def test_init_from_starts_both_networks_from_a_policy_and_acts_in_the_warm_up(
     tmp_path: Path,
 ) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pandas as pd
+import pytest
 from click.testing import CliRunner
 
 from mapfbench.cli import main
@@ -17,6 +18,7 @@ def _invoke(*args: str):
     return CliRunner().invoke(main, list(args), catch_exceptions=False)
 
 
+@pytest.mark.slow
 def test_run_then_report_on_the_smoke_suite(tmp_path):
     out = tmp_path / "smoke"
     res = _invoke("run", "--scenario", str(SMOKE), "--out", str(out), "--limit", "1", "-q")

@@ -27,6 +27,7 @@ UNREACHED_S = 600.0
 ray = pytest.importorskip(
     "ray", reason="the ray backend's tests need Ray: pip install -e '.[ray]' (.ci/run does)"
 )
+pytestmark = pytest.mark.slow  # a Ray cluster starts for the module
 
 
 @pytest.fixture(scope="module")

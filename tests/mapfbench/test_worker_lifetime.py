@@ -14,9 +14,12 @@ import pytest
 from mapfbench.results import read_results
 from tests.mapfbench.tiny_suites import free_scenario, suite_text
 
-pytestmark = pytest.mark.skipif(
-    not Path("/proc/self/stat").exists(), reason="finds worker processes through /proc"
-)
+pytestmark = [
+    pytest.mark.skipif(
+        not Path("/proc/self/stat").exists(), reason="finds worker processes through /proc"
+    ),
+    pytest.mark.slow,
+]
 
 # A `mapfbench run` whose second solver sleeps in plan(), leaving a marker file first.
 SCRIPT = """
