@@ -10,6 +10,8 @@ The package's modules, each importing only those before it:
 - :mod:`~mapfbench.scenario.checker`: typed reads that record located errors;
 - :mod:`~mapfbench.scenario.runnable`: :func:`check_runnable`, what would fail every job of
   a valid suite (solver constructors, memory, shared starts or goals, placement);
+- :mod:`~mapfbench.scenario.agents`: the ``[scenario.agents]`` table (placed agents, or
+  scen files with ``rows`` and ``counts``);
 - :mod:`~mapfbench.scenario.validate`: the schema, :func:`load_suite` and :func:`check_suite`.
 
 The suite format is described in ``docs/formats.md``.
@@ -23,6 +25,7 @@ from mapfbench.scenario.spec import (
     AT_GOAL_MODES,
     COLLISION_MODES,
     DEFAULT_TIME_LIMIT,
+    ROW_MODES,
     AgentSpec,
     DynamicSpec,
     MapSpec,
@@ -36,6 +39,7 @@ __all__ = [
     "AT_GOAL_MODES",
     "COLLISION_MODES",
     "DEFAULT_TIME_LIMIT",
+    "ROW_MODES",
     "AgentSpec",
     "DynamicSpec",
     "MapSpec",

@@ -22,6 +22,7 @@ __all__ = [
     "dynamic_count",
     "file_map",
     "file_scen",
+    "instance_rows",
     "instance_seed",
     "map_seed",
     "scenario_map",
@@ -143,9 +144,14 @@ def dynamic_count(sc: ScenarioSpec, grid: Grid) -> int:
 
 
 def _agent_cells(
-    scenario: ScenarioSpec, grid: Grid, seed: int, rows: list[Any] | None
+    scenario: ScenarioSpec,
+    grid: Grid,
+    seed: int,
+    rows: list[Any] | None,
+    scen_path: Path | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Starts and goals, each of shape ``(count, 2)``: from the instance's scen ``rows``, or
+    """Starts and goals, each of shape ``(count, 2)``: from the instance's scen ``rows`` (of
+    the file ``scen_path``), or
     placed from the ``"agents"`` stream of ``seed`` when ``rows`` is None.
 
     Raises
@@ -154,7 +160,7 @@ def _agent_cells(
         If the scen rows do not fit ``grid`` or the agents cannot be placed.
     """
     if rows is not None:
-        formats.check_scen_against_map(rows, grid, str(scenario.agents.scen))
+        formats.check_scen_against_map(rows, grid, str(scen_path))
         starts = np.array([r.start for r in rows], dtype=np.int64).reshape(-1, 2)
         goals = np.array([r.goal for r in rows], dtype=np.int64).reshape(-1, 2)
         return starts, goals
@@ -175,12 +181,28 @@ def _max_steps(scenario: ScenarioSpec, starts: np.ndarray, goals: np.ndarray) ->
     return max(1, math.ceil(round(scenario.max_steps_factor * longest, 9)))
 
 
+def instance_rows(scenario: ScenarioSpec, index: int) -> tuple[list[Any] | None, Path | None]:
+    """The scen rows of instance ``index`` and their file, or ``(None, None)`` for placed
+    agents (see :meth:`~mapfbench.scenario.spec.AgentSpec.scen_rows`).
+
+    Raises
+    ------
+    FormatError
+        If the scen file no longer parses (its own error, not naming the instance).
+    """
+    if scenario.agents.scen is None:
+        return None, None
+    path, start, stop = scenario.agents.scen_rows(index)
+    return list(file_scen(path)[start:stop]), path
+
+
 def build_problem(suite: Suite, scenario: ScenarioSpec, index: int) -> Problem:
     """Instance ``index`` of ``scenario``: deterministic in ``(suite.seed, scenario, index)``.
 
     Agents are placed by :func:`mapfbench.generators.place_agents` from the instance's
     ``"agents"`` stream (:func:`mapfbench.problem.stream_rng`), or read from the scen rows
-    ``[index*count, (index+1)*count)``. Maps are cached per process.
+    of :func:`instance_rows` (``[index*count, (index+1)*count)`` of one file, or the first
+    ``count`` rows of file ``index``). Maps are cached per process.
 
     Returns
     -------
@@ -204,11 +226,10 @@ def build_problem(suite: Suite, scenario: ScenarioSpec, index: int) -> Problem:
         grid = scenario_map(suite, scenario, index)
     except ValueError as exc:  # FormatError included
         raise ValueError(f"{name}: {exc}") from exc
-    count, scen = scenario.agents.count, scenario.agents.scen
-    # a scen file that no longer parses propagates its own FormatError, unnamed
-    rows = list(file_scen(scen)[index * count : (index + 1) * count]) if scen is not None else None
+    count = scenario.agents.count
+    rows, scen = instance_rows(scenario, index)
     try:
-        starts, goals = _agent_cells(scenario, grid, seed, rows)
+        starts, goals = _agent_cells(scenario, grid, seed, rows, scen)
     except ValueError as exc:
         raise ValueError(f"{name}: {exc}") from exc
     dynamic = dynamic_count(scenario, grid)

@@ -8,6 +8,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from mapfbench import movingai
 from mapfbench.errors import FormatError, SolverError, SuiteError, UnknownSolverError
 from mapfbench.scenario.locate import Locator
 from mapfbench.solvers import SolverSpec, parse_spec
@@ -241,15 +242,38 @@ class Checker:
         """``table[key]`` as a boolean."""
         return self._typed(table, key, where, default, _is_boolean, "true or false")[1]
 
-    def file(self, table: Mapping[str, Any], key: str, where: tuple[Any, ...]) -> Any:
-        """A path relative to the suite file that must exist; returns it absolute."""
+    def file(
+        self,
+        table: Mapping[str, Any],
+        key: str,
+        where: tuple[Any, ...],
+        kind: movingai.Kind | None = None,
+    ) -> Any:
+        """A path relative to the suite file that must exist, or (with ``kind``) a shipped
+        benchmark file ``movingai:NAME``; returns it absolute."""
         text = self.string(table, key, where)
         if text is BAD:
             return BAD
-        at = (*where, key)
+        return self.path_of(text, (*where, key), kind)
+
+    def path_of(
+        self,
+        text: str,
+        at: tuple[Any, ...],
+        kind: movingai.Kind | None = None,
+        line: int | None = None,
+    ) -> Any:
+        """The existing file ``text`` names (see :meth:`file`) for the key at ``at``, or BAD
+        with the problem recorded at ``line`` (default: the key's line)."""
+        if kind is not None and movingai.is_benchmark_name(text):
+            try:
+                return movingai.resolve(text, kind)
+            except movingai.MovingAINameError as exc:
+                self.error(at, f"{self.label(at)}: {exc}", line=line)
+                return BAD
         path = (self.path.parent / text).absolute()
         if not path.is_file():
-            self.error(at, f"{self.label(at)}: file {text!r} not found (looked for {path})")
+            self.error(at, f"{self.label(at)}: file {text!r} not found (looked for {path})", line)
             return BAD
         return path
 

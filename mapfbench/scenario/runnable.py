@@ -17,7 +17,13 @@ from mapfbench.footprint import (
 )
 from mapfbench.formats import ScenEntry, check_scen_against_map
 from mapfbench.grid import Grid
-from mapfbench.scenario.build import build_problem, dynamic_count, file_scen, scenario_map
+from mapfbench.scenario.build import (
+    build_problem,
+    dynamic_count,
+    file_scen,
+    instance_rows,
+    scenario_map,
+)
 from mapfbench.scenario.checker import Checker
 from mapfbench.scenario.spec import ScenarioSpec, Suite
 from mapfbench.sim import Simulator
@@ -250,20 +256,21 @@ def _scenario_problems(
 def _scen_ok(
     ck: Checker, sc: ScenarioSpec, grid: Grid, where: tuple[Any, ...], limit: int | None
 ) -> bool:
-    """The scen rows against the map, and distinct cells within each instance."""
-    assert sc.agents.scen is not None
-    path = str(sc.agents.scen)
-    rows = file_scen(sc.agents.scen)
-    try:
-        check_scen_against_map(list(rows), grid, path)
-    except FormatError as exc:
-        ck.file_error(exc, where)
-        return False
-    count = sc.agents.count
+    """The rows of each scen file used against the map, and distinct cells within each
+    instance."""
     instances = sc.instances if limit is None else min(limit, sc.instances)
+    used = sc.agents.scens[:instances] if sc.agents.rows == "first" else sc.agents.scens[:1]
+    for scen in used:
+        try:
+            check_scen_against_map(list(file_scen(scen)), grid, str(scen))
+        except FormatError as exc:
+            ck.file_error(exc, where)
+            return False
     kinds = ("start", "goal") if distinct_goals_required(sc.at_goal) else ("start",)
     for i in range(instances):
-        clash = _shared_cell(rows[i * count : (i + 1) * count], kinds)
+        rows, path = instance_rows(sc, i)
+        assert rows is not None
+        clash = _shared_cell(rows, kinds)
         if clash is not None:
             kind, first, second = clash
             r, c = first.start if kind == "start" else first.goal

@@ -14,6 +14,7 @@ __all__ = [
     "AT_GOAL_MODES",
     "COLLISION_MODES",
     "DEFAULT_TIME_LIMIT",
+    "ROW_MODES",
     "AgentSpec",
     "DynamicSpec",
     "MapSpec",
@@ -26,6 +27,10 @@ DEFAULT_TIME_LIMIT = 60.0
 """Seconds per job (instance x solver) when a suite gives no ``time_limit``."""
 AT_GOAL_MODES = ("disappear", "stay")
 COLLISION_MODES = ("block", "fail")
+ROW_MODES = ("consecutive", "first")
+"""How instances take their agents from scen files (``[scenario.agents] rows``):
+``"consecutive"``, instance ``i`` is rows ``[i*count, (i+1)*count)`` of one file;
+``"first"`` (the MovingAI convention), instance ``i`` is the first ``count`` rows of file ``i``."""
 
 
 @dataclass(frozen=True)
@@ -49,14 +54,31 @@ class MapSpec:
 
 @dataclass(frozen=True)
 class AgentSpec:
-    """The ``[scenario.agents]`` table."""
+    """The ``[scenario.agents]`` table (one agent count of it, see ``counts``)."""
 
     count: int
     manhattan: int | None
     """Exact start-goal Manhattan distance of every agent, or None for any distance."""
     scen: Path | None
-    """Absolute path of a MovingAI ``.scen`` file; instance ``i`` uses rows
-    ``[i*count, (i+1)*count)``."""
+    """Absolute path of the (first) MovingAI ``.scen`` file, or None for placed agents."""
+    scens: tuple[Path, ...] = ()
+    """Every scen file, in order (``(scen,)`` for one file; empty for placed agents)."""
+    rows: str = "consecutive"
+    """Which scen rows an instance takes, one of :data:`ROW_MODES`."""
+
+    def __post_init__(self) -> None:
+        if self.scen is not None and not self.scens:
+            object.__setattr__(self, "scens", (self.scen,))
+        if self.rows not in ROW_MODES:
+            raise ValueError(f"rows must be one of {ROW_MODES}, got {self.rows!r}")
+
+    def scen_rows(self, index: int) -> tuple[Path, int, int]:
+        """The scen file of instance ``index`` and its row range ``[start, stop)``."""
+        if not self.scens:
+            raise ValueError("these agents are placed, not read from a scen file")
+        if self.rows == "first":
+            return self.scens[index], 0, self.count
+        return self.scens[0], index * self.count, (index + 1) * self.count
 
 
 @dataclass(frozen=True)

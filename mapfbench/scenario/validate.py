@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import re
 import tomllib
@@ -11,14 +12,14 @@ from typing import Any
 
 from mapfbench import generators
 from mapfbench.errors import FormatError, SuiteError
-from mapfbench.scenario.build import file_map, file_scen
+from mapfbench.scenario.agents import agent_spec
+from mapfbench.scenario.build import file_map
 from mapfbench.scenario.checker import BAD, Checker, show, type_name
 from mapfbench.scenario.runnable import runnable_problems
 from mapfbench.scenario.spec import (
     AT_GOAL_MODES,
     COLLISION_MODES,
     DEFAULT_TIME_LIMIT,
-    AgentSpec,
     DynamicSpec,
     MapSpec,
     ScenarioSpec,
@@ -44,7 +45,6 @@ _SCENARIO_KEYS = (
 )
 _MAP_KEYS = ("generator", "height", "width", "static_density", "seed", "per_instance", "file")
 _GENERATOR_ONLY_KEYS = ("height", "width", "static_density", "seed", "per_instance")
-_AGENT_KEYS = ("count", "manhattan", "scen")
 _DYNAMIC_KEYS = ("density", "count")
 _MAX_STEPS_KEYS = ("manhattan_factor",)
 
@@ -85,9 +85,11 @@ def load_suite(path: str | Path, *, seed: int | None = None) -> Suite:
     ``{manhattan_factor = f}``), ``at_goal`` (``disappear`` | ``stay``), ``collision``
     (``block`` | ``fail``), optional ``solvers`` / ``time_limit`` overrides, and the
     sub-tables ``[scenario.map]`` (``generator`` + ``height`` + ``width`` [+
-    ``static_density``, ``seed``, ``per_instance``], or ``file``), ``[scenario.agents]``
-    (``count``, ``manhattan``, or ``scen`` with optional ``count``: rows per instance,
-    default all rows split evenly) and optional ``[scenario.dynamic]`` (``density`` or
+    ``static_density``, ``seed``, ``per_instance``], or ``file``: a path or
+    ``movingai:NAME``), ``[scenario.agents]`` (``count`` or ``counts``, ``manhattan``, or
+    ``scen``: one file or a list, with ``rows = "first"`` | ``"consecutive"``, see
+    :data:`~mapfbench.scenario.spec.ROW_MODES`; ``counts`` expands the scenario into one
+    per count, ``NAME-kCOUNT``) and optional ``[scenario.dynamic]`` (``density`` or
     ``count``). Paths are relative to the suite file. Line numbers of schema errors come
     from a line scanner (see :class:`mapfbench.scenario.locate.Locator` for its limits).
     """
@@ -243,29 +245,29 @@ def _scenarios(
         return scenarios, indices
     first_line: dict[str, int] = {}
     for k, raw in enumerate(raw_scenarios):
-        sc = _scenario(ck, raw, k, head.time_limit, head.solvers)
-        if sc is None:
-            continue
-        if sc.name in first_line:
-            ck.error(
-                ("scenario", k, "name"),
-                f"duplicate scenario name {sc.name!r} (first at line {first_line[sc.name]})",
-            )
-            continue
-        first_line[sc.name] = sc.line
-        indices[sc.name] = k
-        scenarios.append(sc)
+        for sc in _scenario(ck, raw, k, head.time_limit, head.solvers):
+            if sc.name in first_line:
+                ck.error(
+                    ("scenario", k, "name"),
+                    f"duplicate scenario name {sc.name!r} (first at line {first_line[sc.name]})",
+                )
+                continue
+            first_line[sc.name] = sc.line
+            indices[sc.name] = k
+            scenarios.append(sc)
     return scenarios, indices
 
 
 def _scenario(
     ck: Checker, raw: Any, k: int, suite_time_limit: Any, suite_solvers: Any
-) -> ScenarioSpec | None:
+) -> list[ScenarioSpec]:
+    """The scenario of the table at index ``k``: one per agent count (``counts``), each
+    named ``NAME-kCOUNT``; none if it failed validation."""
     w: tuple[Any, ...] = ("scenario", k)
     header = ck.loc.line(w) or 0
     if not isinstance(raw, dict):
         ck.error(w, f"scenario must be a table, got {type_name(raw)}")
-        return None
+        return []
     before = len(ck.errors)
     ck.keys(raw, _SCENARIO_KEYS, w)
     name = ck.string(raw, "name", w)
@@ -280,12 +282,12 @@ def _scenario(
     max_steps, factor = _max_steps(ck, raw, w)
 
     map_spec = _map_spec(ck, raw, w)
-    agents = _agent_spec(ck, raw, w, map_spec, instances)
+    agents, counts, instances = agent_spec(ck, raw, w, map_spec, instances)
     dynamic = _dynamic_spec(ck, raw, w)
 
     if len(ck.errors) > before:
-        return None
-    return ScenarioSpec(
+        return []
+    sc = ScenarioSpec(
         name=name,
         instances=instances,
         max_steps=max_steps,
@@ -299,6 +301,14 @@ def _scenario(
         time_limit=time_limit if time_limit is not BAD else DEFAULT_TIME_LIMIT,
         line=header,
     )
+    if counts is None:
+        return [sc]
+    return [
+        dataclasses.replace(
+            sc, name=f"{name}-k{count}", agents=dataclasses.replace(agents, count=count)
+        )
+        for count in counts
+    ]
 
 
 def _max_steps(ck: Checker, raw: dict[str, Any], w: tuple[Any, ...]) -> tuple[Any, Any]:
@@ -342,7 +352,7 @@ def _map_spec(ck: Checker, raw: dict[str, Any], w: tuple[Any, ...]) -> Any:
         for key in _GENERATOR_ONLY_KEYS:
             if key in table:
                 ck.error((*at, key), f"scenario.map.{key} applies only to generated maps")
-        path = ck.file(table, "file", at)
+        path = ck.file(table, "file", at, kind="map")
         if path is BAD or any(key in table for key in _GENERATOR_ONLY_KEYS):
             return BAD
         try:
@@ -361,74 +371,6 @@ def _map_spec(ck: Checker, raw: dict[str, Any], w: tuple[Any, ...]) -> Any:
     if any(v is BAD for v in values):
         return BAD
     return MapSpec(family, height, width, density, seed, per_instance, None)
-
-
-def _agent_spec(
-    ck: Checker, raw: dict[str, Any], w: tuple[Any, ...], map_spec: Any, instances: Any
-) -> Any:
-    at = (*w, "agents")
-    table = ck.subtable(raw, "agents", w, _AGENT_KEYS, required=True)
-    if table is BAD:
-        return BAD
-    manhattan = ck.integer(table, "manhattan", at, default=None, minimum=1)
-    if "scen" in table:
-        return _scen_agents(ck, table, at, map_spec, instances)
-    count = ck.integer(table, "count", at, minimum=1)
-    if (
-        manhattan not in (None, BAD)
-        and isinstance(map_spec, MapSpec)
-        and map_spec.generator is not None
-        and manhattan > (map_spec.height or 0) + (map_spec.width or 0) - 2
-    ):
-        ck.error(
-            (*at, "manhattan"),
-            f"scenario.agents.manhattan = {manhattan} is impossible on a "
-            f"{map_spec.height}x{map_spec.width} map (largest distance "
-            f"{(map_spec.height or 0) + (map_spec.width or 0) - 2})",
-        )
-        return BAD
-    if count is BAD or manhattan is BAD:
-        return BAD
-    return AgentSpec(count, manhattan, None)
-
-
-def _scen_agents(
-    ck: Checker, table: dict[str, Any], at: tuple[Any, ...], map_spec: Any, instances: Any
-) -> Any:
-    """The ``[scenario.agents]`` table at ``at`` that names a scen file."""
-    count = ck.integer(table, "count", at, default=None, minimum=1)
-    if "manhattan" in table:
-        ck.error((*at, "manhattan"), "scenario.agents.manhattan cannot be combined with scen")
-        return BAD
-    if isinstance(map_spec, MapSpec) and map_spec.file is None:
-        ck.error((*at, "scen"), "scenario.agents.scen needs a map file ([scenario.map] file = ...)")
-        return BAD
-    path = ck.file(table, "scen", at)
-    if path is BAD or count is BAD:
-        return BAD
-    try:
-        rows = len(file_scen(path))
-    except FormatError as exc:
-        ck.file_error(exc, (*at, "scen"))
-        return BAD
-    if instances is BAD:
-        return BAD
-    if count is None:
-        count = rows // instances
-        if count == 0:
-            ck.error(
-                (*at, "scen"),
-                f"scen file has {rows} rows, too few for {instances} instances",
-            )
-            return BAD
-    elif instances * count > rows:
-        ck.error(
-            (*at, "count"),
-            f"{instances} instances x {count} agents need {instances * count} scen rows, "
-            f"the scen file has {rows}",
-        )
-        return BAD
-    return AgentSpec(count, None, path)
 
 
 def _dynamic_spec(ck: Checker, raw: dict[str, Any], w: tuple[Any, ...]) -> Any:

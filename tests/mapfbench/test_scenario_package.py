@@ -13,7 +13,7 @@ import pytest
 
 from mapfbench import scenario as scn
 from mapfbench.errors import FormatError
-from mapfbench.scenario import build, checker, locate, runnable, spec, validate
+from mapfbench.scenario import agents, build, checker, locate, runnable, spec, validate
 from mapfbench.scenario.build import dynamic_count, file_map, scenario_map
 from mapfbench.scenario.checker import BAD, REQUIRED, Checker
 
@@ -24,6 +24,7 @@ PUBLIC = {
     "AT_GOAL_MODES",
     "COLLISION_MODES",
     "DEFAULT_TIME_LIMIT",
+    "ROW_MODES",
     "AgentSpec",
     "DynamicSpec",
     "MapSpec",
@@ -46,7 +47,8 @@ ALLOWED_IMPORTS = {
     "build": {"spec"},
     "checker": {"locate"},
     "runnable": {"spec", "build", "checker"},
-    "validate": {"spec", "build", "checker", "runnable"},
+    "agents": {"spec", "build", "checker"},
+    "validate": {"spec", "build", "checker", "runnable", "agents"},
 }
 """Which sibling modules each module may import: an order, so there is no cycle."""
 
@@ -67,7 +69,7 @@ def test_the_package_exports_the_names_of_the_old_module():
     assert scn.load_suite is validate.load_suite
 
 
-@pytest.mark.parametrize("module", [spec, locate, build, checker, runnable, validate])
+@pytest.mark.parametrize("module", [spec, locate, build, checker, runnable, agents, validate])
 def test_each_module_declares_what_it_exports(module):
     assert module.__all__, module.__name__
     for name in module.__all__:
