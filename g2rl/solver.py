@@ -25,6 +25,7 @@ __all__ = [
     "G2RLPolicy",
     "load_checkpoint",
     "shipped",
+    "solver_stream",
 ]
 
 
@@ -93,7 +94,7 @@ class G2RLPaperPolicy(Policy):
         self._forward = forward
 
     def reset(self, problem: Problem) -> None:
-        stream = [int(self.seed) & 0xFFFFFFFF, *_stream(problem)]
+        stream = [int(self.seed) & 0xFFFFFFFF, *solver_stream(problem)]
         self.guidance = RobotGuidance(problem, self.radius, np.random.default_rng(stream))
         self.history = FrameHistory(problem.num_agents, self.config)
         self.lost_steps = 0
@@ -287,6 +288,7 @@ class G2RLNaivePolicy(G2RLPolicy):
     shipped_name: ClassVar[str] = "g2rl-naive.pt"
 
 
-def _stream(problem: Problem) -> list[int]:
-    # the instance's "solver" stream, as every mapfbench solver draws from it
+def solver_stream(problem: Problem) -> list[int]:
+    """Two words of the instance's ``solver`` stream, the seed of G2RL's random draws (every
+    mapfbench solver draws from that stream)."""
     return [int(x) for x in problem.rng("solver").integers(0, 2**32, size=2, dtype=np.uint64)]
