@@ -17,7 +17,16 @@ from mapfbench.solvers import SolverSpec
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "mapfbench-example-solver"
 
-BASELINES = ("astar", "cbs", "ecbs", "global-replanning", "hca", "local-replanning", "orca")
+BASELINES = (
+    "astar",
+    "cbs",
+    "ecbs",
+    "global-replanning",
+    "hca",
+    "local-replanning",
+    "orca",
+    "pibt",
+)
 
 PROBABILITY = "must be a finite number in [0, 1) (a probability below 1), got"
 SEED = "seed must be an integer of at least 0 (numpy seeds are non-negative), got -1"
@@ -40,6 +49,7 @@ ORCA_SPEEDS = "must be a finite number in [0, 1) (below max_speed), got"
         ("hca:restarts=-1", "restarts must be an integer of at least 0 (priority orders"),
         ("hca:seed=-1", SEED),
         ("global-replanning:seed=-1", SEED),
+        ("pibt:seed=-1", SEED),
         ("global-replanning:backoff=-0.1", f"backoff {PROBABILITY} -0.1"),
         ("local-replanning:backoff=1", f"backoff {PROBABILITY} 1.0"),
         ("local-replanning:backoff=nan", f"backoff {PROBABILITY} nan"),

@@ -1,0 +1,242 @@
+"""PIBT, priority inheritance with backtracking (Okumura et al.), as a policy and a planner."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import ClassVar
+
+import numpy as np
+
+from baselines.independent import solver_rng
+from mapfbench.actions import IDLE, actions_of_moves
+from mapfbench.grid import Position
+from mapfbench.observation import Observability, Observation
+from mapfbench.parameters import check_seed
+from mapfbench.problem import Problem
+from mapfbench.solvers import Planner, Policy
+
+__all__ = ["PIBT", "PIBTCore", "PIBTPlanner"]
+
+
+class PIBTCore:
+    """One PIBT run on one problem: the priorities, the distance maps and the counters.
+
+    Okumura, Machida, Défago and Tsukiyama, "Priority Inheritance with Backtracking for
+    Iterative Multi-agent Path Finding" (AIJ 2022; IJCAI 2019). Each agent's priority is
+    ``eta + eps``: ``eps`` a seeded random tie-breaker in ``[0, 1)`` drawn once, ``eta`` the
+    number of steps since the agent was last on its goal (reset to 0 there). Each step
+    the agents decide in decreasing priority; :meth:`step` describes one step.
+
+    Parameters
+    ----------
+    problem : Problem
+        The instance; distances are taken on its static map (``Grid.distance_maps``).
+    seed : int
+        Mixed into the instance's ``"solver"`` stream (:func:`solver_rng`).
+    """
+
+    def __init__(self, problem: Problem, seed: int) -> None:
+        grid = problem.grid
+        n = problem.num_agents
+        self._nbrs = grid.neighbor_lists
+        self.goals = (problem.goals[:, 0] * grid.width + problem.goals[:, 1]).tolist()
+        dist = grid.distance_maps(problem.goals).reshape(n, -1)
+        # a cell that cannot reach the goal ranks after every cell that can
+        self._dist = np.where(dist < 0, grid.size + 1, dist)
+        self._rng = solver_rng(problem, seed)
+        self.priority = self._rng.random(n)
+        self.inherits = 0
+        self.backtracks = 0
+        self.steps = 0
+
+    def step(self, cur: list[int], active: list[bool], blocked: set[int]) -> list[int]:
+        """Every agent's next cell from ``cur`` (inactive agents keep theirs).
+
+        Agents decide in decreasing priority, each calling PIBT: candidates are its cell
+        and its free neighbours, by distance to its goal, ties by a fresh seeded draw; a
+        candidate is skipped if taken for the next step, in ``blocked``, or held by the
+        agent whose next cell is this agent's cell (no swaps). Taking a cell held by an
+        agent that has not decided makes that agent decide next (priority inheritance);
+        if it cannot move, the candidate is given up and the next one tried
+        (backtracking). An agent with no candidate left stays.
+        """
+        n = len(cur)
+        self.steps += 1
+        occ_now = {cur[i]: i for i in range(n) if active[i]}
+        occ_next: dict[int, int] = {}
+        nxt = [-1] * n
+        tie = self._rng.random((n, 5)).tolist()
+        order = sorted((i for i in range(n) if active[i]), key=lambda i: -self.priority[i])
+        limit = sys.getrecursionlimit()
+        sys.setrecursionlimit(max(limit, len(order) + 1000))  # a chain may hold every agent
+        try:
+            for i in order:
+                if nxt[i] < 0:
+                    self._pibt(i, cur, nxt, occ_now, occ_next, blocked, tie)
+        finally:
+            sys.setrecursionlimit(limit)
+        for i in order:
+            if nxt[i] == self.goals[i]:
+                self.priority[i] -= math.floor(self.priority[i])
+            else:
+                self.priority[i] += 1.0
+        return [nxt[i] if active[i] else cur[i] for i in range(n)]
+
+    def _pibt(
+        self,
+        i: int,
+        cur: list[int],
+        nxt: list[int],
+        occ_now: dict[int, int],
+        occ_next: dict[int, int],
+        blocked: set[int],
+        tie: list[list[float]],
+    ) -> bool:
+        here = cur[i]
+        cands = [here, *self._nbrs[here]]
+        di, ti = self._dist[i], tie[i]
+        keys = sorted(range(len(cands)), key=lambda k: (int(di[cands[k]]), ti[k]))
+        for k in keys:
+            v = cands[k]
+            if v in occ_next or v in blocked:
+                continue
+            j = occ_now.get(v)
+            if j is not None and j != i and nxt[j] == here:
+                continue  # a swap with the agent that is moving into this one's cell
+            nxt[i] = v
+            occ_next[v] = i
+            if j is not None and j != i and nxt[j] < 0:
+                self.inherits += 1
+                if not self._pibt(j, cur, nxt, occ_now, occ_next, blocked, tie):
+                    self.backtracks += 1  # j stays in v (it took v back): try the next cell
+                    continue
+            return True
+        nxt[i] = here
+        occ_next[here] = i
+        return False
+
+    def stats(self) -> dict[str, float | int]:
+        return {"steps": self.steps, "inherits": self.inherits, "backtracks": self.backtracks}
+
+
+class PIBT(Policy):
+    """PIBT (Okumura et al., AIJ 2022): priority inheritance with backtracking, one step at a time.
+
+    Each step every active agent moves to a neighbour or stays, in decreasing priority
+    (steps since it last stood on its goal, ties by a seeded random value), preferring
+    cells closer to its goal on the static map; an agent that wants the cell of one that
+    has not decided makes it decide first (priority inheritance) and tries its next cell
+    if that one cannot move (backtracking). The joint move never has vertex or swap
+    conflicts among the agents (rotations are allowed, as in the simulator). With
+    ``at_goal = "stay"`` agents on their goals keep taking part and may be pushed off.
+    PIBT is not complete but reaches the goals on most instances.
+
+    Our addition, for dynamic worlds (``handles_dynamic``): with global observability the
+    cells held now by dynamic obstacles (and by agents no longer deciding) are treated as
+    blocked for the step. Obstacles move at the same time, so an agent may still enter a
+    cell an obstacle enters; the simulator rolls both back and counts a collision.
+
+    Parameters
+    ----------
+    seed : int, default 0
+        Mixed into the instance's solver stream (initial priorities, ties among cells).
+    """
+
+    observability: ClassVar[Observability] = "global"
+    handles_dynamic: ClassVar[bool] = True
+
+    def __init__(self, *, seed: int = 0) -> None:
+        self.seed = check_seed(seed)
+        self._core: PIBTCore | None = None
+        self._w = 1
+
+    def reset(self, problem: Problem) -> None:
+        """Fresh priorities, distance maps and counters."""
+        self._core = PIBTCore(problem, self.seed)
+        self._w = problem.grid.width
+
+    def act(self, obs: Observation) -> np.ndarray:
+        """One PIBT step from the observed positions."""
+        if self._core is None:
+            raise RuntimeError("PIBT.act called before reset")
+        n, w = obs.num_agents, self._w
+        active = np.asarray(obs.active, dtype=bool)
+        cur = obs.positions[:, 0] * w + obs.positions[:, 1]
+        emap = obs.entity_map().ravel()
+        cells = np.flatnonzero(emap >= 0)
+        ids = emap[cells]
+        agent = ids < n
+        mine = np.zeros(len(ids), dtype=bool)
+        mine[agent] = active[ids[agent]]
+        blocked = set(cells[~mine].tolist())
+        nxt = np.array(self._core.step(cur.tolist(), active.tolist(), blocked), dtype=np.int64)
+        actions = np.full(n, IDLE, dtype=np.int64)
+        if active.any():
+            d = np.stack([nxt // w - cur // w, nxt % w - cur % w], axis=-1)
+            actions[active] = actions_of_moves(d[active])
+        return actions
+
+    def stats(self) -> dict[str, float | int]:
+        """``steps`` (PIBT steps), ``inherits`` (priority inheritances) and ``backtracks``
+        (inheritances whose agent could not move) of the last run."""
+        return self._core.stats() if self._core is not None else {}
+
+
+class PIBTPlanner(Planner):
+    """PIBT rolled forward on the static map up to ``max_steps``; its moves are the paths.
+
+    The classic MAPF use of :class:`PIBT`: the same steps with no dynamic obstacles, run
+    until every agent stands on its goal (``stay``) or has arrived (``disappear``, where an
+    arrived agent leaves), or ``max_steps``. Paths that do not reach every goal are
+    returned as they are (the run then fails, it is not an invalid plan).
+
+    Parameters
+    ----------
+    seed : int, default 0
+        Mixed into the instance's solver stream.
+    """
+
+    def __init__(self, *, seed: int = 0) -> None:
+        self.seed = check_seed(seed)
+        self._stats: dict[str, float | int] = {}
+
+    def plan(self, problem: Problem, deadline: float | None = None) -> list[list[Position]]:
+        """The cells PIBT visits, one path per agent.
+
+        Raises
+        ------
+        TimeoutError
+            If ``deadline`` (a ``time.perf_counter()`` value) passes between steps.
+        """
+        core = PIBTCore(problem, self.seed)
+        grid = problem.grid
+        n = problem.num_agents
+        disappear = problem.at_goal == "disappear"
+        cur = (problem.starts[:, 0] * grid.width + problem.starts[:, 1]).tolist()
+        # in disappear mode an agent starting on its goal arrives at step 0 (semantics.md)
+        active = [not (disappear and c == g) for c, g in zip(cur, core.goals, strict=True)]
+        cells = [[c] for c in cur]
+        for _ in range(problem.max_steps):
+            if not any(a and c != g for a, c, g in zip(active, cur, core.goals, strict=True)):
+                break
+            if deadline is not None and time.perf_counter() > deadline:
+                raise TimeoutError("pibt: deadline passed")
+            cur = core.step(cur, active, set())
+            for i in range(n):
+                if active[i]:
+                    cells[i].append(cur[i])
+                    active[i] = not (disappear and cur[i] == core.goals[i])
+        self._stats = core.stats()
+        paths: list[list[Position]] = []
+        for p in cells:
+            end = len(p)
+            while end > 1 and p[end - 2] == p[end - 1]:
+                end -= 1  # the agent waits there anyway once its path ends
+            paths.append([grid.pos(c) for c in p[:end]])
+        return paths
+
+    def stats(self) -> dict[str, float | int]:
+        """``steps``, ``inherits`` and ``backtracks`` of the last plan."""
+        return dict(self._stats)
