@@ -5,7 +5,8 @@
 - :mod:`~mapfbench.env.builtin`: the ``local`` and ``global`` observations, the ``sparse``
   reward;
 - :mod:`~mapfbench.env.core`: the stepping both environments share;
-- :mod:`~mapfbench.env.gym_env` and :mod:`~mapfbench.env.parallel_env`: the environments.
+- :mod:`~mapfbench.env.gym_env` and :mod:`~mapfbench.env.parallel_env`: the environments;
+- :mod:`~mapfbench.env.learned`: a callable on an observation encoder as a solver ``Policy``.
 
 Described in ``docs/env.md``.
 """
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mapfbench.env.context import EnvContext
+from mapfbench.env.learned import LearnedPolicy, learned_policy
 from mapfbench.env.registry import (
     observations,
     register_observation,
@@ -31,6 +33,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "EnvContext",
+    "LearnedPolicy",
+    "learned_policy",
     "make_env",
     "make_parallel_env",
     "observations",
