@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from gymnasium import spaces
 
 from mapfbench.env.context import EnvContext
 from mapfbench.observation import BLOCKED
 from mapfbench.problem import Problem
+
+if TYPE_CHECKING:  # gymnasium only where a space is asked for: encoders run without it
+    from gymnasium import spaces
 
 __all__ = ["GLOBAL_LAYERS", "LOCAL_LAYERS", "GlobalEncoder", "LocalEncoder", "SparseReward"]
 
@@ -29,6 +31,8 @@ def _layers(codes: np.ndarray, agent: int, n: int) -> tuple[np.ndarray, ...]:
 
 
 def _mask(shape: tuple[int, ...]) -> spaces.Box:
+    from gymnasium import spaces
+
     return spaces.Box(0, 1, shape, dtype=np.uint8)
 
 
@@ -45,6 +49,8 @@ class LocalEncoder:
         self.radius = radius
 
     def space(self) -> spaces.Dict:
+        from gymnasium import spaces
+
         f = 2 * self.radius + 1
         layers: dict[str, spaces.Space[Any]] = {k: _mask((f, f)) for k in LOCAL_LAYERS}
         layers["direction"] = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
