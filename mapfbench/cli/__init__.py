@@ -1,10 +1,12 @@
-"""The mapfbench command line: run, solvers, report, compare, paired, render, generate, validate."""
+"""The mapfbench command line: run, solvers, report, compare, paired, render, generate, validate,
+export, check-plan."""
 
 from __future__ import annotations
 
 import click
 
 from mapfbench import __version__
+from mapfbench.cli.exchange_commands import check_plan, export
 from mapfbench.cli.params import CONTEXT
 from mapfbench.cli.result_commands import compare, paired, render, report
 from mapfbench.cli.suite_commands import generate, run, solvers, validate
@@ -24,5 +26,16 @@ def main() -> None:
     """
 
 
-for _command in (run, solvers, report, compare, paired, render, generate, validate):
+for _command in (
+    run,
+    solvers,
+    report,
+    compare,
+    paired,
+    render,
+    generate,
+    validate,
+    export,
+    check_plan,
+):
     main.add_command(_command)
