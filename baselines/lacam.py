@@ -1,0 +1,286 @@
+"""LaCAM*: lazy constraints over configurations with PIBT as the generator (Okumura 2023)."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from baselines.pibt import PIBTCore
+from mapfbench.errors import SolverError
+from mapfbench.grid import Position
+from mapfbench.parameters import check_flag, check_seed
+from mapfbench.problem import Problem
+from mapfbench.solvers import NoSolution, Planner
+
+__all__ = ["ConstrainedPIBT", "LaCAM"]
+
+Config = tuple[int, ...]
+"""One cell id per agent."""
+
+
+class ConstrainedPIBT(PIBTCore):
+    """PIBT as LaCAM's configuration generator: one step from a configuration, with some
+    agents' next cells fixed by low-level constraints.
+
+    The priorities are given per call (each high-level node has its own); the counters
+    and the seeded tie-breaking stream are :class:`PIBTCore`'s. Without constraints the
+    step is PIBT's own rule (:meth:`PIBTCore.step`).
+    """
+
+    def generate(self, cur: Config, priority: list[float], fixed: dict[int, int]) -> Config | None:
+        """The next configuration from ``cur`` honouring ``fixed`` (agent -> next cell), or
+        None when the constraints conflict or an agent is left without a cell."""
+        n = len(cur)
+        nxt = [-1] * n
+        occ_now = {c: i for i, c in enumerate(cur)}
+        occ_next: dict[int, int] = {}
+        for i, v in fixed.items():
+            if v in occ_next:
+                return None  # two constrained agents on one cell
+            j = occ_now.get(v)
+            if j is not None and j != i and fixed.get(j) == cur[i]:
+                return None  # a constrained swap
+            nxt[i] = v
+            occ_next[v] = i
+        self.steps += 1
+        tie = self._rng.random((n, 5)).tolist()
+        order = sorted(range(n), key=lambda i: -priority[i])
+        now, none = list(cur), set[int]()
+        limit = sys.getrecursionlimit()
+        sys.setrecursionlimit(max(limit, n + 1000))
+        try:
+            for i in order:
+                if nxt[i] < 0 and not self._pibt(i, now, nxt, occ_now, occ_next, none, tie):
+                    return None  # its own cell was taken by a constrained agent
+        finally:
+            sys.setrecursionlimit(limit)
+        return tuple(nxt)
+
+
+@dataclass(eq=False)
+class _Low:
+    """A low-level constraint node: agent ``who[k]`` must go to ``where[k]``."""
+
+    who: tuple[int, ...] = ()
+    where: tuple[int, ...] = ()
+
+
+@dataclass(eq=False)
+class _High:
+    """A high-level node: a configuration, its best known parent and cost, its lazily
+    expanded constraint tree, its priorities and the order constraints fix agents in."""
+
+    config: Config
+    parent: _High | None
+    g: int
+    h: int
+    priority: list[float]
+    order: list[int]
+    tree: deque[_Low] = field(default_factory=lambda: deque([_Low()]))
+    neighbors: list[_High] = field(default_factory=list)
+
+
+class LaCAM(Planner):
+    """LaCAM* (Okumura, AAAI 2023 and IJCAI 2023): depth-first search over configurations.
+
+    Each high-level node holds a configuration and a queue of low-level constraint nodes,
+    built lazily breadth-first, one agent at a time in the node's priority order; each
+    constraint node fixes some agents' next cells and PIBT (:class:`ConstrainedPIBT`)
+    fills in the others, giving one successor. Configurations are kept in an explored
+    table. LaCAM (``star = false``) stops at the first goal configuration; LaCAM* goes on,
+    rewiring known configurations when a cheaper way to one is found (Dijkstra-style
+    propagation to their successors) and pruning nodes whose ``g + h`` is not below the
+    incumbent, until the deadline or until the search is exhausted: then the plan is
+    optimal (``stat_optimal``). Both are complete: an exhausted search with no goal
+    raises :class:`NoSolution`.
+
+    The cost is LaCAM*'s sum of losses: an agent pays one per step unless it stays on
+    its goal; it equals the sum of costs of classic MAPF (``at_goal = "stay"``, last
+    arrival) except where an agent leaves its goal and comes back, so the first and
+    final costs reported (``stat_first_cost``, ``stat_final_cost``) are the plans' sum
+    of costs and the search's own optimum is that of losses. ``h`` is the sum of the
+    agents' static distances. ``at_goal = "disappear"`` is not supported (refused).
+    The plan is not cut at ``max_steps``: a longer one makes the run fail, not invalid.
+
+    Parameters
+    ----------
+    seed : int, default 0
+        Mixed into the instance's solver stream (PIBT's priorities and ties, successor order).
+    star : bool, default True
+        LaCAM* (search on to the deadline for cheaper plans) or plain LaCAM (first plan).
+    """
+
+    def __init__(self, *, seed: int = 0, star: bool = True) -> None:
+        self.seed = check_seed(seed)
+        self.star = check_flag("star", star)
+        self._stats: dict[str, float | int] = {}
+
+    def plan(self, problem: Problem, deadline: float | None = None) -> list[list[Position]]:
+        """The best plan found by the deadline (the optimum if the search is exhausted).
+
+        Raises
+        ------
+        NoSolution
+            If the search is exhausted without reaching the goal configuration.
+        TimeoutError
+            If ``deadline`` passes before any plan is found.
+        SolverError
+            For ``at_goal = "disappear"``.
+        """
+        if problem.at_goal != "stay":
+            raise SolverError('lacam: at_goal = "disappear" is not supported (only "stay")')
+        began = time.perf_counter()
+        if problem.num_agents == 0:
+            self._stats = {"first_solution_s": 0.0, "first_cost": 0, "final_cost": 0, "optimal": 1}
+            return []
+        core = ConstrainedPIBT(problem, self.seed)
+        grid = problem.grid
+        n = problem.num_agents
+        goals: Config = tuple(core.goals)
+        start: Config = tuple(
+            int(c) for c in problem.starts[:, 0] * grid.width + problem.starts[:, 1]
+        )
+        dist = core._dist.tolist()
+        unreachable = grid.size + 1
+        self._stats = {"high_nodes": 0, "low_nodes": 0, "optimal": 0}
+        if len(set(goals)) < n:
+            raise NoSolution("lacam: two agents share the goal cell (stay mode)")
+        if any(dist[i][start[i]] >= unreachable for i in range(n)):
+            raise NoSolution("lacam: an agent's goal is not reachable from its start")
+        rng, nbrs = core._rng, core._nbrs
+
+        def h_of(c: Config) -> int:
+            return sum(dist[i][c[i]] for i in range(n))
+
+        def loss(a: Config, b: Config) -> int:
+            return sum(not (a[i] == goals[i] == b[i]) for i in range(n))
+
+        def order_of(priority: list[float]) -> list[int]:
+            return sorted(range(n), key=lambda i: -priority[i])
+
+        pri0 = core.priority.tolist()
+        root = _High(start, None, 0, h_of(start), pri0, order_of(pri0))
+        explored: dict[Config, _High] = {start: root}
+        stack = [root]
+        best: _High | None = None
+        first: tuple[float, int] | None = None
+        low_nodes = 0
+        while stack:
+            if deadline is not None and time.perf_counter() > deadline:
+                break
+            node = stack[-1]
+            if best is not None and node.g + node.h >= best.g:
+                stack.pop()
+                continue
+            if best is None and node.config == goals:
+                best = node
+                first = (time.perf_counter() - began, _soc(_configs(node)))
+                if not self.star:
+                    break
+                continue
+            if not node.tree:
+                stack.pop()
+                continue
+            low = node.tree.popleft()
+            depth = len(low.who)
+            if depth < n:
+                i = node.order[depth]
+                here = node.config[i]
+                cells = [here, *nbrs[here]]
+                for k in rng.permutation(len(cells)).tolist():
+                    node.tree.append(_Low((*low.who, i), (*low.where, cells[k])))
+                    low_nodes += 1
+            nxt = core.generate(
+                node.config, node.priority, dict(zip(low.who, low.where, strict=True))
+            )
+            if nxt is None:
+                continue
+            known = explored.get(nxt)
+            if known is not None:
+                # a node whose cost fell may have been pruned: search on from it again
+                for again in (*_rewire(node, known, loss), known):
+                    if again.tree and (best is None or again.g + again.h < best.g):
+                        stack.append(again)
+                continue
+            pri = [
+                p - math.floor(p) if nxt[i] == goals[i] else p + 1.0
+                for i, p in enumerate(node.priority)
+            ]
+            kid = _High(nxt, node, node.g + loss(node.config, nxt), h_of(nxt), pri, order_of(pri))
+            node.neighbors.append(kid)
+            explored[nxt] = kid
+            if best is None or kid.g + kid.h < best.g:
+                stack.append(kid)
+        exhausted = not stack or (not self.star and best is not None)
+        self._stats.update(
+            high_nodes=len(explored), low_nodes=low_nodes, **core.stats(), optimal=int(not stack)
+        )
+        if best is None:
+            if exhausted:
+                raise NoSolution("lacam: search exhausted, no joint plan reaches every goal")
+            raise TimeoutError("lacam: deadline passed before a plan was found")
+        assert first is not None
+        paths = _paths(_configs(best), n)
+        self._stats.update(
+            first_solution_s=first[0],
+            first_cost=first[1],
+            final_cost=_soc(_configs(best)),
+            final_loss=best.g,
+        )
+        return [[grid.pos(c) for c in p] for p in paths]
+
+    def stats(self) -> dict[str, float | int]:
+        """``first_solution_s``, ``first_cost`` and ``final_cost`` (sums of costs),
+        ``final_loss`` (the search's own cost of the final plan), ``optimal`` (1 if the
+        search was exhausted), ``high_nodes`` (configurations explored), ``low_nodes``
+        (constraint nodes built) and PIBT's counters."""
+        return dict(self._stats)
+
+
+def _rewire(frm: _High, to: _High, loss: Callable[[Config, Config], int]) -> list[_High]:
+    """Add the edge ``frm -> to`` and propagate any cheaper cost to ``to`` and beyond;
+    the nodes whose cost fell."""
+    frm.neighbors.append(to)
+    queue = deque([frm])
+    cheaper = []
+    while queue:
+        a = queue.popleft()
+        for b in a.neighbors:
+            g = a.g + loss(a.config, b.config)
+            if g < b.g:
+                b.g = g
+                b.parent = a
+                queue.append(b)
+                cheaper.append(b)
+    return cheaper
+
+
+def _configs(node: _High) -> list[Config]:
+    """The configurations from the start to ``node`` along the best parents."""
+    out: list[Config] = []
+    cur: _High | None = node
+    while cur is not None:
+        out.append(cur.config)
+        cur = cur.parent
+    return out[::-1]
+
+
+def _paths(configs: list[Config], n: int) -> list[list[int]]:
+    """One path per agent, each cut after its last move (it waits there anyway)."""
+    paths = []
+    for i in range(n):
+        p = [c[i] for c in configs]
+        end = len(p)
+        while end > 1 and p[end - 2] == p[end - 1]:
+            end -= 1
+        paths.append(p[:end])
+    return paths
+
+
+def _soc(configs: list[Config]) -> int:
+    """The sum of costs (last arrivals) of the plan through ``configs``."""
+    return sum(len(p) - 1 for p in _paths(configs, len(configs[0])))
