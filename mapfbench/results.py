@@ -41,6 +41,21 @@ RUN_KEY = ("scenario", "instance", "solver")
 """Columns that identify one run (one instance x solver)."""
 METADATA_KEY = b"mapfbench"
 
+TIMING_COLUMNS = frozenset({"plan_time_s", "step_time_ms_mean", "step_time_ms_max", "wall_time_s"})
+"""Run columns measured by the clock: they differ from run to run of the same job."""
+
+
+def is_timing(column: str) -> bool:
+    """Whether a run column is a clock reading: a timing column, or a solver statistic in
+    seconds (``stat_*_s``, e.g. LaCAM*'s ``stat_first_solution_s``).
+
+    Examples
+    --------
+    >>> is_timing("wall_time_s"), is_timing("stat_first_solution_s"), is_timing("flowtime")
+    (True, True, False)
+    """
+    return column in TIMING_COLUMNS or (column.startswith("stat_") and column.endswith("_s"))
+
 
 def _dist_version(name: str) -> str | None:
     try:

@@ -11,11 +11,10 @@ import pytest
 from mapfbench.job import Job, run_job
 from mapfbench.local_backend import execute
 from mapfbench.problem import Problem
+from mapfbench.results import is_timing
 from mapfbench.runner import plan_jobs
 from mapfbench.scenario import load_suite
 from mapfbench.solvers import Planner, parse_spec, register
-
-TIMING = ["plan_time_s", "step_time_ms_mean", "step_time_ms_max", "wall_time_s"]
 
 
 @register("test-local-kills-its-worker")
@@ -53,7 +52,7 @@ def jobs(tmp_path: Path) -> list[Job]:
 
 
 def _run_row(run: dict) -> pd.DataFrame:
-    return pd.DataFrame([run]).drop(columns=[c for c in TIMING if c in run])
+    return pd.DataFrame([run]).drop(columns=[c for c in run if is_timing(c)])
 
 
 def test_every_job_once_with_the_result_it_gives_in_this_process(jobs: list[Job]) -> None:

@@ -14,14 +14,13 @@ from click.testing import CliRunner
 
 from mapfbench.cli import main
 from mapfbench.ray_backend import BackendError, execute_ray
-from mapfbench.results import read_results
+from mapfbench.results import is_timing, read_results
 from mapfbench.runner import Job, JobResult, plan_jobs, run_job, run_suite
 from mapfbench.scenario import load_suite
 
 ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "scenarios" / "smoke.toml"
 BASELINE = ROOT / "scenarios" / "baselines" / "smoke"
-TIMING = {"plan_time_s", "step_time_ms_mean", "step_time_ms_max", "wall_time_s"}
 UNREACHED_S = 600.0
 
 ray = pytest.importorskip(
@@ -48,7 +47,7 @@ def local_ray():
 
 
 def _strip(df: pd.DataFrame) -> pd.DataFrame:
-    return df.drop(columns=[c for c in df.columns if c in TIMING]).reset_index(drop=True)
+    return df.drop(columns=[c for c in df.columns if is_timing(c)]).reset_index(drop=True)
 
 
 def _dies_first_time(marker_dir: str, job: Job) -> JobResult:

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mapfbench.results import ResultWriter, read_results
+from mapfbench.results import ResultWriter, is_timing, read_results
 from mapfbench.runner import plan_jobs, run_job, run_suite
 from mapfbench.scenario import load_suite
 from mapfbench.solvers import Planner, Policy, parse_spec, register
@@ -86,8 +86,7 @@ def suite_file(tmp_path: Path) -> Path:
 
 
 def _strip_timing(df: pd.DataFrame) -> pd.DataFrame:
-    timing = {"plan_time_s", "step_time_ms_mean", "step_time_ms_max", "wall_time_s"}
-    drop = [c for c in df.columns if c in timing]
+    drop = [c for c in df.columns if is_timing(c)]
     return df.drop(columns=drop).reset_index(drop=True)
 
 
