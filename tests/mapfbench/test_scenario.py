@@ -174,8 +174,10 @@ def test_smoke_suite_covers_dynamic_both_goal_rules_and_a_scen_file(builtin_solv
     for family in ("free", "regular"):
         modes = {sc.at_goal for sc in static if sc.map.generator == family}
         assert modes == {"stay", "disappear"}, family
-    # every built-in solver runs on the static scenarios
-    assert all({s.name for s in sc.solvers} == set(BUILTIN) for sc in static)
+    # every built-in solver runs on the static scenarios, LaCAM* (classic MAPF) where agents stay
+    for sc in static:
+        skipped = {"lacam"} if sc.at_goal == "disappear" else set()
+        assert {s.name for s in sc.solvers} == set(BUILTIN) - skipped, sc.name
     filed = [sc for sc in suite.scenarios if sc.agents.scen is not None]
     assert filed and filed[0].map.file is not None
     assert filed[0].map.file.parent == (REPO / "scenarios" / "maps")
