@@ -42,7 +42,7 @@ class PIBTCore:
         n = problem.num_agents
         self._nbrs = grid.neighbor_lists
         self.goals = (problem.goals[:, 0] * grid.width + problem.goals[:, 1]).tolist()
-        dist = grid.distance_maps(problem.goals).reshape(n, -1)
+        dist = grid.distance_maps(problem.goals).reshape(n, grid.size)  # n may be 0
         # a cell that cannot reach the goal ranks after every cell that can
         self._dist = np.where(dist < 0, grid.size + 1, dist)
         self._rng = solver_rng(problem, seed)

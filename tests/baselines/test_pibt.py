@@ -9,6 +9,7 @@ from baselines.pibt import PIBT, PIBTCore, PIBTPlanner
 from mapfbench import solvers
 from mapfbench.actions import IDLE, MOVES, Action
 from mapfbench.errors import SolverError
+from mapfbench.grid import Grid
 from mapfbench.observation import EMPTY, Observation
 from mapfbench.problem import Problem
 from mapfbench.sim import Simulator
@@ -202,3 +203,12 @@ def test_planner_solves_the_pocket_swap_and_reports_steps() -> None:
     ok, msg = execute(problem, planner.plan(problem))
     assert ok, msg
     assert int(planner.stats()["steps"]) > 4
+
+
+def test_zero_agents_give_no_actions_and_an_empty_plan() -> None:
+    empty = np.zeros((0, 2), dtype=np.int64)
+    problem = Problem(Grid(np.zeros((4, 4), bool)), empty, empty, max_steps=5, at_goal="stay")
+    policy = PIBT()
+    policy.reset(problem)
+    assert policy.act(Simulator(problem).observe("global")).shape == (0,)
+    assert PIBTPlanner().plan(problem) == []
