@@ -16,6 +16,7 @@ import numpy as np
 
 from mapfbench.errors import SolverError, UnknownSolverError
 from mapfbench.grid import Position
+from mapfbench.names import unknown_name
 from mapfbench.observation import Observability, Observation
 from mapfbench.problem import Problem
 
@@ -232,10 +233,7 @@ def get(name: str) -> SolverInfo:
     try:
         return solvers[name]
     except KeyError:
-        close = difflib.get_close_matches(name, list(solvers), n=3, cutoff=0.5)
-        hint = f"; did you mean {', '.join(close)}?" if close else ""
-        known = ", ".join(solvers) or "none"
-        raise UnknownSolverError(f"unknown solver {name!r}{hint} (registered: {known})") from None
+        raise UnknownSolverError(unknown_name("solver", name, solvers)) from None
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import importlib
 import warnings
 from collections.abc import Callable
@@ -13,6 +12,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from mapfbench.env.context import EnvContext
+from mapfbench.names import unknown_name
 from mapfbench.problem import Problem
 
 __all__ = [
@@ -133,10 +133,7 @@ def _lookup(what: str, table: dict[str, Any], name: str) -> Any:
     try:
         return table[name]
     except KeyError:
-        close = difflib.get_close_matches(name, list(table), n=3, cutoff=0.5)
-        hint = f"; did you mean {', '.join(close)}?" if close else ""
-        known = ", ".join(table) or "none"
-        raise ValueError(f"unknown {what} {name!r}{hint} (registered: {known})") from None
+        raise ValueError(unknown_name(what, name, table)) from None
 
 
 class _CallableReward:
