@@ -47,6 +47,8 @@ def test_every_model_has_the_base_runs_learner_and_the_suites_world() -> None:
     changed = {k for k, v in config.to_dict().items() if v != untouched[k]}
     from_base = {k for k, v in base.items() if v != untouched[k]}  # n_step 1 is the default
     assert changed == {*from_base, "fov", "total_steps", "threads"} | {
+        "eps_decay_steps",
+        "per_beta_steps",
         "world_vertex",
         "world_obstacle_paths",
         "world_shelf_block",
