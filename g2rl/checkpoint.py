@@ -30,6 +30,7 @@ __all__ = [
     "POLICY_BEST",
     "REPLAY",
     "RESTART_SUFFIX",
+    "SHIPPED_PREFIX",
     "CheckpointError",
     "PolicyFile",
     "export_policy",
@@ -61,6 +62,9 @@ POLICY_BEST = "policy_best.pt"
 """The policy of the best greedy evaluation so far (highest success rate, then return)."""
 CHECKPOINT_PACKAGE = "g2rl.checkpoints"
 """The package whose directory holds the shipped checkpoints."""
+SHIPPED_PREFIX = "shipped:"
+"""A policy path that begins so names a file shipped in the package, wherever it is installed:
+``shipped:ablation/fov7.pt`` is ``g2rl/checkpoints/ablation/fov7.pt`` (suites use it)."""
 RESTART_SUFFIX = "-restart.pt"
 """How the name of a restart file ends (``fov7-restart.pt``): a run's ``checkpoint.pt`` in
 half precision, written by :func:`save_restart` (``g2rl export --restart``)."""
@@ -108,8 +112,16 @@ def versions() -> dict[str, str]:
 
 
 def policy_file(path: str | Path) -> Path:
-    """The file a policy path names: a run directory's ``policy.pt`` (else its
-    ``checkpoint.pt``), or the path itself."""
+    """The file a policy path names: a shipped file (``shipped:NAME``), a run directory's
+    ``policy.pt`` (else its ``checkpoint.pt``), or the path itself.
+
+    Examples
+    --------
+    >>> policy_file("shipped:g2rl.pt") == shipped("g2rl.pt")
+    True
+    """
+    if isinstance(path, str) and path.startswith(SHIPPED_PREFIX):
+        return shipped(path.removeprefix(SHIPPED_PREFIX))
     p = Path(path)
     if p.is_dir():
         return p / POLICY if (p / POLICY).exists() else p / CHECKPOINT

@@ -55,8 +55,9 @@ class G2RLPaperPolicy(Policy):
     Parameters
     ----------
     checkpoint : str
-        A checkpoint file or ``g2rl train`` run directory; empty for the one shipped with the
-        package.
+        A checkpoint file or ``g2rl train`` run directory, or ``shipped:NAME`` for a file
+        shipped with the package (``shipped:ablation/fov7.pt``); empty for the package's
+        ``g2rl.pt``.
     threads : int
         Torch intra-op threads. 1 suits ``mapfbench run --jobs 2`` on two cores.
     device : str

@@ -19,6 +19,7 @@ from g2rl.checkpoint import (
     CHECKPOINT,
     POLICY,
     REPLAY,
+    SHIPPED_PREFIX,
     CheckpointError,
     load_checkpoint,
     load_replay,
@@ -217,6 +218,18 @@ def test_a_run_directory_reads_its_policy_else_its_checkpoint(
     assert resume_config(run_dir) == RUN
     with pytest.raises(CheckpointError, match="G2RL checkpoint not found"):
         read_policy(tmp_path / "empty")
+
+
+def test_a_shipped_name_reads_the_packages_file_wherever_the_work_directory_is(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    policy = read_policy(SHIPPED_PREFIX + "g2rl-naive.pt")
+    assert policy.path == shipped("g2rl-naive.pt") and policy.path.is_absolute()
+    with pytest.raises(CheckpointError, match=r"ablation/none\.pt: G2RL checkpoint not found"):
+        read_policy(SHIPPED_PREFIX + "ablation/none.pt")
+    (tmp_path / "shipped:g2rl.pt").mkdir()  # the prefix wins over a local directory so named
+    assert read_policy("shipped:g2rl.pt").path == shipped("g2rl.pt")
 
 
 @pytest.mark.parametrize("name", ["g2rl.pt", "g2rl-naive.pt"])
