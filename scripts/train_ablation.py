@@ -3,7 +3,7 @@
 Usage::
 
     python scripts/train_ablation.py fov7 --budget 200000 --runs-dir runs/ablation --hours 3
-    python scripts/train_ablation.py --quick   # seconds: fov7 on 20x20 maps, a new run of
+    python scripts/train_ablation.py --quick   # seconds: fov15 on 20x20 maps, a new run of
                                                # 200 steps, then a warm restart to 300
 
 MODEL is a table of ``g2rl/checkpoints/ablation/models.toml`` (``fov7`` ... ``fov15``,
@@ -17,7 +17,7 @@ the table's. The run directory is ``RUNS_DIR/MODEL``. The script
 3. writes ``MODEL-restart.pt`` (``g2rl export --restart``: about 16 MB) and
    ``MODEL-learning-curve.csv`` into ``g2rl/checkpoints/ablation/``, for git;
 4. once the budget is reached, exports the last policy as ``MODEL.pt`` there (half precision,
-   ``g2rl export``).
+   ``g2rl export``), and copies it for each model that names this run (``nt4.pt`` of ``fov15``).
 
 It prints one line per phase. A local run that is behind the committed restart file is
 refused (its restart file would overwrite the newer one).
@@ -56,6 +56,7 @@ __all__ = [
     "ALIAS",
     "Outputs",
     "Start",
+    "aliases",
     "choose_start",
     "main",
     "model_config",
@@ -128,6 +129,28 @@ def resolve(name: str, models: dict[str, dict[str, Any]]) -> tuple[str, dict[str
         raise ValueError(f"no model {name!r}; the models are {', '.join(models)}")
     run = models[name].get(ALIAS, name)
     return run, dict(models[run])
+
+
+def aliases(run: str, models: dict[str, dict[str, Any]]) -> list[str]:
+    """The model names that stand for the run ``run`` (``nt4`` for ``fov15``): each gets a copy
+    of its ``MODEL.pt``, one blob in git.
+
+    Examples
+    --------
+    >>> aliases("fov15", {"fov15": {"fov": 15, "seed": 0}, "nt4": {ALIAS: "fov15"}})
+    ['nt4']
+    """
+    return [name for name, table in models.items() if table.get(ALIAS) == run]
+
+
+def _export_final(
+    run: str, models: dict[str, dict[str, Any]], out: Outputs, source: Path, ablation: Path
+) -> None:
+    export_policy(out.final, [source])
+    print(f"{run}: budget reached; exported the last policy as {out.final}")
+    for alias in aliases(run, models):
+        shutil.copyfile(out.final, outputs(alias, ablation).final)
+        print(f"{run}: copied it to {outputs(alias, ablation).final} ({alias} is this run)")
 
 
 def model_config(
@@ -206,14 +229,15 @@ def _step(start: Start, run_dir: Path, restart: Path) -> int:
 
 
 def _quick() -> int:
-    """fov7 with :data:`QUICK_SETTINGS`: a new run to 200 steps, then (its run dir gone, as on
-    a fresh machine) a warm restart from the restart file to 300, and the final export."""
+    """fov15 with :data:`QUICK_SETTINGS`: a new run to 200 steps, then (its run dir gone, as on
+    a fresh machine) a warm restart from the restart file to 300, and the final export (with
+    its copy as nt4.pt)."""
     with tempfile.TemporaryDirectory() as tmp:
         ablation, runs = Path(tmp) / "ablation", Path(tmp) / "runs"
         ablation.mkdir()
         for name in ("train.toml", "models.toml"):
             shutil.copyfile(ABLATION / name, ablation / name)
-        common = ["fov7", "--runs-dir", str(runs), "--ablation-dir", str(ablation), "--quiet"]
+        common = ["fov15", "--runs-dir", str(runs), "--ablation-dir", str(ablation), "--quiet"]
         code = main([*common, "--budget", "200", "--threads", "1"], extra=QUICK_SETTINGS)
         shutil.rmtree(runs)
         return code or main([*common, "--budget", "300", "--threads", "1"], extra=QUICK_SETTINGS)
@@ -231,7 +255,8 @@ def main(argv: list[str] | None = None, extra: dict[str, Any] | None = None) -> 
     from g2rl.train import CURVE_CSV, train
 
     try:
-        run, settings = resolve(args.model, read_models(args.ablation_dir / "models.toml"))
+        models = read_models(args.ablation_dir / "models.toml")
+        run, settings = resolve(args.model, models)
         settings |= extra or {}
         config = model_config(settings, args.budget, args.threads, args.ablation_dir)
         out, run_dir = outputs(run, args.ablation_dir), args.runs_dir / run
@@ -250,8 +275,7 @@ def main(argv: list[str] | None = None, extra: dict[str, Any] | None = None) -> 
     alias = f" ({args.model} is the {run} run)" if run != args.model else ""
     print(f"{run}: {start} at step {step:,} of {args.budget:,}{alias}, {run_dir}")
     if step >= args.budget and start == "warm":  # nothing to train: the file is the run
-        export_policy(out.final, [out.restart])
-        print(f"{run}: budget reached in {out.restart}; exported {out.final}")
+        _export_final(run, models, out, out.restart, args.ablation_dir)
         return 0
     if step < args.budget:
         hours = "" if args.hours is None else f", stopping before {args.hours:g} h"
@@ -276,8 +300,7 @@ def main(argv: list[str] | None = None, extra: dict[str, Any] | None = None) -> 
     shutil.copyfile(run_dir / CURVE_CSV, out.curve)
     print(f"{run}: wrote {out.curve}")
     if step >= args.budget:
-        export_policy(out.final, [run_dir / POLICY])
-        print(f"{run}: budget reached; exported the last policy as {out.final}")
+        _export_final(run, models, out, run_dir / POLICY, args.ablation_dir)
     return 0
 
 

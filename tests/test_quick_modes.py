@@ -43,8 +43,8 @@ QUICK: dict[str, str] = {
     "scripts/paper_tables.py": r"\| Regular-50 \| global-replanning \| \d+\.\d\d \(",
     "scripts/stalled_robots.py": r"stalled +pushing +moving.*global-replanning +random-dynamic",
     "scripts/train_ablation.py": (
-        r"fov7: new at step 0 of 200.*fov7: warm at step 200 of 300.*"
-        r"fov7: stopped at step 300 of 300.*budget reached; exported"
+        r"fov15: new at step 0 of 200.*fov15: warm at step 200 of 300.*"
+        r"fov15: stopped at step 300 of 300.*budget reached; exported.*copied it to .*nt4\.pt"
     ),
     "scripts/time_budget.py": r"chosen waits of the robots that did not arrive:\n +random g2rl",
     "scripts/validate_checkpoints.py": r"random-dynamic +successes.*g2rl\.pt,symmetries=1 +\d",
