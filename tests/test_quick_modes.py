@@ -33,6 +33,13 @@ QUICK: dict[str, str] = {
     "benchmarks/references.py": r"empty-16-16-random-1 k=6 +cbs +\d+\.\d{3} +- +- +72 +- +-",
     "benchmarks/shortest_paths.py": r"networkx\.astar_path .*results agree with networkx: True",
     "benchmarks/sim_throughput.py": r"\(b\) 40x40, 64 agents +64 +[\d,]+ .*\npeer: POGEMA",
+    "scripts/ablations.py": (
+        r"models 7, 13, 15 are copies of g2rl\.pt.*"
+        r"\| group \| FOV \| moving cost: ours \(std\) \| paper \| ours - paper \|.*"
+        r"\| Random-50 \| 7 \| \d+\.\d\d \(\d+\.\d\d\) \| 1\.49 \|.*"
+        r"\| 15 - 13 \| \*\*all\*\* \| 1 \| [-+]\d\.\d{3} \[.*"
+        r'- "changes little from 13 to 15" \(paper\): \*\*(holds|does not hold|cannot tell)\*\*'
+    ),
     "scripts/calibrate_world.py": (
         r"\| random-winner/replan/auto \| \d+\.\d{3} \[\d+\.\d{3}, \d+\.\d{3}\] \(6 cells\)"
     ),
