@@ -200,14 +200,14 @@ class CBS(TreeSearch):
     bypass : bool, default True
     prioritize : bool, default True
         Classify conflicts with MDDs and split on cardinal ones first.
-    heuristic : {"dg", "wdg", "cg", "none"}, default "dg"
+    heuristic : {"wdg", "dg", "cg", "none"}, default "wdg"
         High-level heuristic (all but ``none`` classify conflicts).
     """
 
     label = "CBS"
 
     def __init__(
-        self, *, bypass: bool = True, prioritize: bool = True, heuristic: str = "dg"
+        self, *, bypass: bool = True, prioritize: bool = True, heuristic: str = "wdg"
     ) -> None:
         self.heuristic = check_choice(
             "heuristic", heuristic, HEURISTICS, meaning="CBS's high-level heuristics"

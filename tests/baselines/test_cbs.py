@@ -146,7 +146,7 @@ def test_every_variant_finds_the_same_optimum():
             {},
             {"heuristic": "none", "prioritize": False, "bypass": False},
             {"heuristic": "cg"},
-            {"heuristic": "wdg"},
+            {"heuristic": "dg"},
             {"bypass": False},
         ):
             costs.add(sum_of_costs(CBS(**kw).plan(problem, soon(10.0))))
