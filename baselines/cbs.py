@@ -11,6 +11,7 @@ from typing import Any
 from baselines import native
 from baselines.conflicts import Conflict, ConflictTable, pair_key
 from baselines.constraints import Constraints
+from baselines.corridor import Corridors
 from baselines.env import Env
 from baselines.mdd import (
     CARDINAL,
@@ -50,11 +51,21 @@ class PairSolver:
     bound when it stops after ``node_limit`` expansions, or (DG) 1.
     """
 
-    def __init__(self, env: Env, counters: Counters, *, weighted: bool, node_limit: int = 32):
+    def __init__(
+        self,
+        env: Env,
+        counters: Counters,
+        *,
+        weighted: bool,
+        node_limit: int = 32,
+        corridors: Corridors | None = None,
+    ):
         self.env = env
         self.counters = counters
         self.weighted = weighted
         self.node_limit = node_limit
+        self.corridors = corridors
+        """Corridor reasoning for the two-agent splits too, when given."""
         self.cache: dict[tuple[Constraints, Constraints], float] = {}
         """``delta`` of each pair of constraint sets asked so far."""
         self._cat = ConflictTable(env)
@@ -114,7 +125,8 @@ class PairSolver:
                     return max(1, f - base)
                 expansions += 1
                 best = max(conflicts, key=lambda c: (classify(env, paths, cons, c), -c[0]))
-                for agent, changed in split(env, cons, best):
+                kids = self.corridors.split(paths, cons, best) if self.corridors else None
+                for agent, changed in kids or split(env, cons, best):
                     other = b if agent == a else a
                     new_cons = changed[agent]
                     cat.remove(agent)
@@ -202,18 +214,44 @@ class CBS(TreeSearch):
         Classify conflicts with MDDs and split on cardinal ones first.
     heuristic : {"wdg", "dg", "cg", "none"}, default "wdg"
         High-level heuristic (all but ``none`` classify conflicts).
+    corridor : bool, default True
+        Corridor reasoning (:mod:`baselines.corridor`): two agents meeting head-on in a
+        corridor split once on when each may reach the far end, instead of once per
+        time step; also in the WDG's two-agent searches. Counted in ``corridors``.
+
+    Examples
+    --------
+    Two agents swap ends of a corridor with a side pocket at one end: one corridor split
+    decides who goes first.
+
+    >>> from tests.baselines.instances import problem_of
+    >>> problem = problem_of(
+    ...     ["......", "@@.@@@"], [(0, 0), (0, 5)], [(0, 5), (0, 0)], max_steps=30
+    ... )
+    >>> solver = CBS()
+    >>> sum(len(p) - 1 for p in solver.plan(problem))
+    12
+    >>> solver.stats()["corridors"] >= 1
+    True
     """
 
     label = "CBS"
+    extra_stats = ("corridors",)
 
     def __init__(
-        self, *, bypass: bool = True, prioritize: bool = True, heuristic: str = "wdg"
+        self,
+        *,
+        bypass: bool = True,
+        prioritize: bool = True,
+        heuristic: str = "wdg",
+        corridor: bool = True,
     ) -> None:
         self.heuristic = check_choice(
             "heuristic", heuristic, HEURISTICS, meaning="CBS's high-level heuristics"
         )
         self.bypass = check_flag("bypass", bypass)
         self.prioritize = check_flag("prioritize", prioritize) or heuristic != "none"
+        self.corridor = check_flag("corridor", corridor)
 
     def tree(self, run: Run, root: Root) -> _Search:
         return _Search(self, run, root)
@@ -226,8 +264,14 @@ class _Search(Tree[_Node]):
 
     def __init__(self, planner: CBS, run: Run, root: Root) -> None:
         super().__init__(planner, run)
+        self.corridors = Corridors(run.env) if planner.corridor else None
         self.pairs = (
-            PairSolver(run.env, run.counters, weighted=planner.heuristic == "wdg")
+            PairSolver(
+                run.env,
+                run.counters,
+                weighted=planner.heuristic == "wdg",
+                corridors=self.corridors,
+            )
             if planner.heuristic in ("dg", "wdg")
             else None
         )
@@ -326,7 +370,7 @@ class _Search(Tree[_Node]):
         while True:
             conflict = self._choose(node)
             kids: list[_Node] = []
-            for agent, changed in split(self.env, node.cons, conflict):
+            for agent, changed in self._split(node, conflict):
                 child = self._child(node, agent, changed)
                 if child is not None:
                     kids.append(child)
@@ -361,6 +405,15 @@ class _Search(Tree[_Node]):
                             return []
                     continue
             return kids
+
+    def _split(self, node: _Node, conflict: Conflict) -> list[Child]:
+        """The corridor split of ``conflict`` where it applies, else the plain one."""
+        if self.corridors is not None:
+            kids = self.corridors.split(node.paths, node.cons, conflict)
+            if kids is not None:
+                self.stats["corridors"] += 1
+                return kids
+        return split(self.env, node.cons, conflict)
 
     def _child(self, node: _Node, agent: int, changed: dict[int, Constraints]) -> _Node | None:
         r = self.replan(node.paths, agent, changed[agent], len(node.paths[agent]) - 1)

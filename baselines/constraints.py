@@ -87,6 +87,16 @@ class Constraints:
             out.goal_last = max(self.goal_last, t)
         return out
 
+    def with_range(self, cells: int, cell: int, t: int) -> Constraints:
+        """These constraints plus "not in ``cell`` at any time ``0 .. t``" (corridor
+        reasoning)."""
+        out = self._copy()
+        out.vertex = self.vertex | {s * cells + cell for s in range(t + 1)}
+        out.max_t = max(self.max_t, t)
+        if cell == self.goal:
+            out.goal_last = max(self.goal_last, t)
+        return out
+
     def with_edge(self, cells: int, u: int, v: int, t: int) -> Constraints:
         """These constraints plus "no move ``u -> v`` arriving at time ``t``"."""
         out = self._copy()

@@ -114,10 +114,18 @@ def test_shared_goal_in_stay_mode_has_no_solution():
 
 def test_unsolvable_corridor_ends_at_the_deadline_instead_of_hanging():
     # three agents in a 1x30 corridor that two must cross: too big for the exhaustive
-    # proof, so CBS must stop at its deadline
+    # proof, so CBS without corridor reasoning must stop at its deadline
     problem = problem_of(["." * 30], [(0, 0), (0, 29), (0, 15)], [(0, 29), (0, 0), (0, 14)])
     with pytest.raises(TimeoutError):
-        CBS().plan(problem, soon(0.5))
+        CBS(corridor=False).plan(problem, soon(0.5))
+
+
+def test_corridor_reasoning_proves_the_crossing_impossible():
+    # the same corridor: its splits push either crossing agent past max_steps, so the
+    # constraint tree is exhausted (a proof) long before the deadline
+    problem = problem_of(["." * 30], [(0, 0), (0, 29), (0, 15)], [(0, 29), (0, 0), (0, 14)])
+    with pytest.raises(NoSolution, match="max_steps=40"):
+        CBS().plan(problem, soon(5.0))
 
 
 def test_walled_off_goal_has_no_solution():

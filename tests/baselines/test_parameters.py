@@ -119,6 +119,7 @@ def test_a_hand_built_spec_is_checked_alike(name, key, value, fragment):
         "ecbs:heuristic=none",
         "cbs:heuristic=none,bypass=false,prioritize=false",
         "cbs:heuristic=cg",
+        "cbs:corridor=false",
         "hca:window=1,restarts=0",
         "local-replanning:fov=3,backoff=0",
         "global-replanning:backoff=0.999",

@@ -1,0 +1,105 @@
+"""CBS's symmetry reasoning (corridors): sound splits (the same optimal costs), fewer nodes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baselines.cbs import CBS
+from baselines.corridor import Corridors
+from baselines.env import Env
+from mapfbench.solvers import NoSolution
+from tests.baselines._oracle import execute, optimal_cost, random_problem
+from tests.baselines.instances import problem_of, soon, sum_of_costs
+
+
+def _solve(solver: CBS, problem, seconds: float = 3.0) -> int | str | None:
+    """The plan's sum of costs (checked in the simulator), None if unsolvable, "timeout"."""
+    try:
+        paths = solver.plan(problem, soon(seconds))
+    except NoSolution:
+        return None
+    except TimeoutError:
+        return "timeout"
+    ok, msg = execute(problem, paths)
+    assert ok, msg
+    return sum_of_costs(paths)
+
+
+# -- corridors -----------------------------------------------------------------------------
+
+
+def test_corridors_are_chains_of_two_neighbour_cells_between_their_endpoints():
+    # row 0 and the cell below its east end: 8 cells between the dead end (0, 0) and the
+    # junction (2, 7) (cell 23)
+    rows = ["........", "@@@@@@@.", "........", "........"]
+    env = Env(problem_of(rows, [(0, 0)], [(3, 0)]))
+    corridors = Corridors(env)
+    corridor = corridors.of[3]
+    chain = (1, 2, 3, 4, 5, 6, 7, 15)
+    assert corridor.cells in (chain, chain[::-1])
+    assert {corridor.e1, corridor.e2} == {0, 23}
+    assert corridor.length == 9
+    assert all(corridors.of[c] is corridor for c in chain)
+    assert 0 not in corridors.of and 23 not in corridors.of  # one and three neighbours
+
+
+def test_a_ring_of_two_neighbour_cells_is_no_corridor():
+    env = Env(problem_of(["...", ".@.", "..."], [(0, 0)], [(2, 2)]))
+    assert Corridors(env).of == {}
+
+
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_a_head_on_meeting_in_a_long_corridor_takes_one_split(at_goal):
+    # the agents swap ends of a corridor with one side pocket; plain CBS splits on every
+    # time step one of them could wait, the corridor split once
+    rows = ["............", "@@.@@@@@@@@@"]
+    problem = problem_of(rows, [(0, 0), (0, 11)], [(0, 11), (0, 0)], at_goal, max_steps=60)
+    with_corridors, plain = CBS(), CBS(corridor=False)
+    assert _solve(with_corridors, problem) == _solve(plain, problem)
+    assert with_corridors.stats()["corridors"] >= 1
+    assert plain.stats()["corridors"] == 0
+    assert with_corridors.stats()["hl_expanded"] < plain.stats()["hl_expanded"]
+    assert with_corridors.stats()["ll_expanded"] * 5 < plain.stats()["ll_expanded"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_corridor_reasoning_keeps_the_brute_force_optimum(at_goal):
+    rng = np.random.default_rng(71 if at_goal == "stay" else 72)
+    decided = fired = 0
+    for _ in range(150):
+        h, w, k = int(rng.integers(3, 7)), int(rng.integers(3, 7)), int(rng.integers(2, 4))
+        problem = random_problem(rng, h, w, k, at_goal, density=0.3, max_steps=16)
+        if problem is None:
+            continue
+        solver = CBS()
+        cost = _solve(solver, problem)
+        if cost == "timeout":
+            continue
+        assert cost == optimal_cost(problem)
+        decided += 1
+        fired += solver.stats()["corridors"] > 0
+    assert decided >= 120 and fired >= 3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_corridor_reasoning_keeps_plain_cbs_costs_on_crowded_maps(at_goal):
+    # too many agents for the oracle; plain CBS (its splits are the textbook ones) is it
+    rng = np.random.default_rng(73 if at_goal == "stay" else 74)
+    compared = fired = 0
+    for _ in range(60):
+        k = int(rng.integers(4, 9))
+        problem = random_problem(rng, 8, 8, k, at_goal, density=0.3, max_steps=40)
+        if problem is None:
+            continue
+        solver = CBS()
+        cost = _solve(solver, problem)
+        reference = _solve(CBS(corridor=False), problem)
+        if "timeout" in (cost, reference):
+            continue
+        assert cost == reference
+        compared += 1
+        fired += solver.stats()["corridors"] > 0
+    assert compared >= 50 and fired >= 5
