@@ -15,7 +15,8 @@ the table's. The run directory is ``RUNS_DIR/MODEL``. The script
    (``g2rl train --warm-from``: the replay starts empty and refills); else starts the run;
 2. trains to ``--budget`` steps, or stops at the last checkpoint before ``--hours`` have passed;
 3. writes ``MODEL-restart.pt`` (``g2rl export --restart``: about 16 MB) and
-   ``MODEL-learning-curve.csv`` into ``g2rl/checkpoints/ablation/``, for git;
+   ``MODEL-learning-curve.csv`` into ``g2rl/checkpoints/ablation/``, for git (the restart
+   file only while the run is short of its budget: a finished model is its ``MODEL.pt``);
 4. once the budget is reached, exports the last policy as ``MODEL.pt`` there (half precision,
    ``g2rl export``), and copies it for each model that names this run (``nt4.pt`` of ``fov15``).
 
