@@ -217,8 +217,9 @@ class CBS(TreeSearch):
         High-level heuristic (all but ``none`` classify conflicts).
     corridor : bool, default True
         Corridor reasoning (:mod:`baselines.corridor`): two agents meeting head-on in a
-        corridor split once on when each may reach the far end, instead of once per
-        time step; also in the WDG's two-agent searches. Counted in ``corridors``.
+        corridor split once on when each may reach the other's entry (an end, its start
+        or the other's goal), instead of once per time step; also in the WDG's two-agent
+        searches. Counted in ``corridors``.
 
     Examples
     --------

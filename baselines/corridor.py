@@ -8,25 +8,37 @@ time step at a time, each child costing nothing more (Li et al. 2020, "New techn
 pairwise symmetry breaking in multi-agent path finding": corridor symmetry).
 
 The split here is derived as follows (it is our own argument; only the idea is the
-paper's). Let agent ``a1`` start outside the corridor and reach ``e2`` for the first time at
-``τ1``, and ``a2`` start outside and reach ``e1`` for the first time at ``τ2``. Let ``t1`` be
-a lower bound on any time ``a1`` can be at ``e2``, ``t1'`` a lower bound on its arrival there
-without the move ``c_m -> e2`` (the distance with ``c_m`` removed), and ``t2``, ``t2'`` the same
-for ``a2`` and ``e1``. If ``τ1 < t1'`` then ``a1`` entered ``e2`` from ``c_m``; since it had never
-been at ``e2`` and started outside, it went through the whole corridor from ``e1`` during the
-``k`` steps before ``τ1`` at least. Likewise for ``a2`` if ``τ2 < t2'``. Two agents on one
-chain whose stays overlap in time while they go from opposite ends to opposite ends must
-meet in a cell or swap (their positions along the chain cross), so one went first:
-``τ2 >= τ1 + k + 1`` or ``τ1 >= τ2 + k + 1``. Hence no plan has both
+paper's). Take a *segment* of a corridor's line ``e1, c_1 .. c_m, e2``: two cells ``P`` and
+``Q`` on it, ``k >= 2`` steps apart; the cells strictly between them (its *interior*) are
+corridor cells, whose only neighbours are the cells beside them on the line. Let agent
+``a1`` start outside the interior and reach ``Q`` for the first time at ``τ1``, and ``a2``
+start outside and reach ``P`` for the first time at ``τ2``. Let ``t1`` be a lower bound on
+any time ``a1`` can be at ``Q``, ``t1'`` a lower bound on its arrival there other than from
+the interior cell next to ``Q`` (the distance with that cell removed: a walk that enters
+``Q`` otherwise and visits that cell turns back there, a detour it can drop), and ``t2``,
+``t2'`` the same for ``a2`` and ``P``. If ``τ1 < t1'`` then ``a1`` entered ``Q`` from the
+interior; since it had never been at ``Q`` and started outside, it went through the whole
+segment from ``P`` during the ``k`` steps before ``τ1`` at least. Likewise for ``a2`` if
+``τ2 < t2'``. Two agents on one chain whose stays overlap in time while they go from
+opposite ends to opposite ends must meet in a cell or swap (their positions along the chain
+cross), so one went first: ``τ2 >= τ1 + k + 1`` or ``τ1 >= τ2 + k + 1``. Hence no plan has
+both
 
-- ``a1`` at ``e2`` at some time ``<= B1 = min(t1' - 1, t2 + k)``, and
-- ``a2`` at ``e1`` at some time ``<= B2 = min(t2' - 1, t1 + k)``,
+- ``a1`` at ``Q`` at some time ``<= B1 = min(t1' - 1, t2 + k)``, and
+- ``a2`` at ``P`` at some time ``<= B2 = min(t2' - 1, t1 + k)``,
 
 and forbidding the first in one child and the second in the other is a sound split: every
 plan survives in a child, so CBS stays optimal. Each child is a set of vertex constraints
-(the cell at every time ``0 .. B``), which the low level and the MDDs already know. The split
-is taken only when both agents' current paths break their child's constraints (else a child
-would repeat its parent).
+(the cell at every time ``0 .. B``), which the low level and the MDDs already know.
+
+The argument holds for any segment; the split picks the one the two paths cross. Each agent's
+*entry* is where its path was before its current run of corridor cells up to the conflict,
+looking back from the conflict: a corridor endpoint, or a corridor cell where the look-back
+stops early, the agent's own start (the segment must not hold it inside) or the other agent's
+goal (an agent that rests on its goal inside a corridor never reaches the far end; in a
+warehouse's one-cell aisles most conflicts are of this kind). The two entries are ``P`` and
+``Q``; the split is taken only when both agents' current paths break their child's
+constraints (else a child would repeat its parent).
 """
 
 from __future__ import annotations
@@ -55,15 +67,21 @@ class Corridor:
         The same cells, for membership tests.
     e1, e2 : int
         The endpoints next to ``c_1`` and ``c_m``.
+    line : tuple of int
+        ``e1, c_1 .. c_m, e2``.
+    pos : dict of int to int
+        Each cell's index in ``line``.
     """
 
-    __slots__ = ("cells", "e1", "e2", "inside")
+    __slots__ = ("cells", "e1", "e2", "inside", "line", "pos")
 
     def __init__(self, cells: tuple[int, ...], e1: int, e2: int) -> None:
         self.cells = cells
         self.inside = frozenset(cells)
         self.e1 = e1
         self.e2 = e2
+        self.line = (e1, *cells, e2)
+        self.pos = {c: i for i, c in enumerate(self.line)}
 
     @property
     def length(self) -> int:
@@ -153,56 +171,63 @@ class Corridors:
 
     def split(self, paths: PerAgent, cons: PerAgent, conflict: Conflict) -> list[Child] | None:
         """The corridor split of ``conflict`` (see the module), or None where it does not
-        apply: not a vertex or swap conflict in a corridor, an agent that starts inside it,
-        two agents that did not enter it from opposite ends, or a split that would leave a
-        current path as it is."""
+        apply: not a vertex or swap conflict in a corridor, entries less than two steps
+        apart, a start inside the segment, or a split that would leave a current path as it is."""
         t, kind, a, b, x, y = conflict
         if kind == TARGET:
             return None
         corridor = self.of.get(x)
-        if corridor is None and kind == EDGE:
+        # look back from each agent's time in the conflict's corridor cell (a swap moves
+        # a from x to y, b from y to x, arriving at t)
+        ta = tb = t
+        if corridor is not None and kind == EDGE:
+            ta = t - 1
+        elif kind == EDGE:
             corridor = self.of.get(y)
+            tb = t - 1
         if corridor is None:
             return None
         env = self.env
-        inside = corridor.inside
-        ends = (corridor.e1, corridor.e2)
-        came_a = _entered_from(paths[a], t, inside, ends)
-        came_b = _entered_from(paths[b], t, inside, ends)
-        if came_a < 0 or came_b < 0 or came_a == came_b:
+        starts, goals = env.starts, env.goals
+        ea = _entry(paths[a], ta, corridor, goals[b])
+        eb = _entry(paths[b], tb, corridor, goals[a])
+        if ea < 0 or eb < 0 or ea == eb:
             return None
-        a1, a2 = (a, b) if came_a == corridor.e1 else (b, a)
-        e1, e2 = corridor.e1, corridor.e2
-        k = corridor.length
-        s1, s2 = env.starts[a1], env.starts[a2]
-        if s1 in inside or s2 in inside:
+        # a1 goes up the line from P to Q, a2 down from Q to P
+        (p, a1), (q, a2) = sorted(((ea, a), (eb, b)))
+        if q - p < 2:
+            return None  # no interior: the cells next to P and Q need not have two neighbours
+        pos, line = corridor.pos, corridor.line
+        s1, s2 = starts[a1], starts[a2]
+        if p < pos.get(s1, -1) < q or p < pos.get(s2, -1) < q:
             return None
-        t1 = self.distance(e2, -1)[s1]
-        t2 = self.distance(e1, -1)[s2]
-        t1b = self.distance(e2, corridor.cells[-1])[s1]
-        t2b = self.distance(e1, corridor.cells[0])[s2]
+        P, Q = line[p], line[q]
+        k = q - p
+        t1 = self.distance(Q, -1)[s1]
+        t2 = self.distance(P, -1)[s2]
+        t1b = self.distance(Q, line[q - 1])[s1]
+        t2b = self.distance(P, line[p + 1])[s2]
         b1 = min((t1b if t1b >= 0 else _FAR) - 1, t2 + k)
         b2 = min((t2b if t2b >= 0 else _FAR) - 1, t1 + k)
-        p1, p2 = paths[a1], paths[a2]
-        if e2 not in p1[: b1 + 1] or e1 not in p2[: b2 + 1]:
+        if Q not in paths[a1][: b1 + 1] or P not in paths[a2][: b2 + 1]:
             return None
         N = env.cells
         return [
-            (a1, {a1: cons[a1].with_range(N, e2, b1)}),
-            (a2, {a2: cons[a2].with_range(N, e1, b2)}),
+            (a1, {a1: cons[a1].with_range(N, Q, b1)}),
+            (a2, {a2: cons[a2].with_range(N, P, b2)}),
         ]
 
 
-def _entered_from(
-    path: tuple[int, ...], t: int, inside: frozenset[int], ends: tuple[int, ...]
-) -> int:
-    """The endpoint through which the path entered the corridor for its last stay there by
-    time ``t`` (-1: none by then, or it has been inside since it started)."""
+def _entry(path: tuple[int, ...], t: int, corridor: Corridor, other_goal: int) -> int:
+    """The index in ``corridor.line`` of the agent's entry (see the module): looking back
+    from time ``t``, when it is in a cell of the corridor, through corridor cells to the first
+    endpoint, its own start or ``other_goal``; -1 if it is not in the corridor at ``t``."""
+    inside, pos = corridor.inside, corridor.pos
     s = min(t, len(path) - 1)
-    while s >= 0 and path[s] not in inside:
-        s -= 1
-    while s >= 0 and path[s] in inside:
-        s -= 1
-    if s < 0:
+    if path[s] not in inside:
         return -1
-    return path[s] if path[s] in ends else -1
+    start = path[0]
+    while s > 0 and path[s] in inside and path[s] != start and path[s] != other_goal:
+        s -= 1
+    # path[s] is on the line: moves from a corridor cell stay on it
+    return pos[path[s]]

@@ -63,6 +63,25 @@ def test_a_head_on_meeting_in_a_long_corridor_takes_one_split(at_goal):
     assert with_corridors.stats()["ll_expanded"] * 5 < plain.stats()["ll_expanded"]
 
 
+@pytest.mark.parametrize(
+    ("starts", "goals"),
+    [
+        # agent 0 rests on its goal inside the corridor: agent 1 never meets it at the far
+        # end, the segment ends at that goal
+        ([(0, 0), (0, 11)], [(0, 7), (0, 0)]),
+        # agent 1 starts inside the corridor: the segment ends at its start
+        ([(0, 0), (0, 5)], [(0, 11), (0, 0)]),
+    ],
+)
+def test_a_corridor_split_takes_the_segment_between_a_goal_or_start_and_an_end(starts, goals):
+    rows = ["............", "@@.@@@@@@@@@"]
+    problem = problem_of(rows, starts, goals, "stay", max_steps=60)
+    with_corridors, plain = CBS(), CBS(corridor=False)
+    assert _solve(with_corridors, problem) == _solve(plain, problem)
+    assert with_corridors.stats()["corridors"] >= 1
+    assert with_corridors.stats()["hl_expanded"] < plain.stats()["hl_expanded"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_corridor_reasoning_keeps_the_brute_force_optimum(at_goal):
