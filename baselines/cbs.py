@@ -5,7 +5,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 from baselines import native
@@ -34,12 +34,40 @@ from baselines.treesearch import (
 )
 from mapfbench.parameters import check_choice, check_flag
 
-__all__ = ["CBS", "HEURISTICS", "Child", "PairSolver", "split"]
+__all__ = ["CBS", "HEURISTICS", "Child", "PairSolver", "split", "split_order"]
 
 HEURISTICS = ("none", "cg", "dg", "wdg")
 """High-level heuristics: none, cardinal conflict graph, dependency graph, weighted DG."""
 
 INFEASIBLE = math.inf
+
+
+def split_order(
+    cls: int, conflict: Conflict, corridor_of: Mapping[int, object]
+) -> tuple[int, int, Conflict]:
+    """The key by which a CBS split takes the least conflict: the best class ``cls``
+    (:func:`~baselines.mdd.classify`) first, then, within a class, the splits that resolve
+    most at once: target conflicts, then those in corridors (``corridor_of``: the corridor
+    cells, empty without corridor reasoning), then the earliest, then the lowest agents.
+
+    Measured on the high level: random-32-32-20 k=30 45 -> 11 expansions, room-32-32-4
+    k=30 112 -> 53 against the earliest conflict of the best class.
+
+    Examples
+    --------
+    >>> vertex, target = (3, 0, 1, 2, 40, -1), (5, TARGET, 1, 2, 41, -1)
+    >>> min([vertex, target], key=lambda c: split_order(1, c, {}))[1] == TARGET
+    True
+    >>> min([vertex, target], key=lambda c: split_order(2 if c is vertex else 1, c, {}))[0]
+    3
+    """
+    if conflict[1] == TARGET:
+        kind = 0
+    elif conflict[4] in corridor_of or conflict[5] in corridor_of:
+        kind = 1
+    else:
+        kind = 2
+    return (-cls, kind, conflict)
 
 
 class PairSolver:
@@ -110,6 +138,7 @@ class PairSolver:
         try:
             env = self.env
             cat = self._cat
+            corridor_of = self.corridors.of if self.corridors is not None else {}
             base = len(paths[a]) + len(paths[b]) - 2
             tie = itertools.count()
             heap: list[tuple[int, int, _PairNode]] = [(base, next(tie), (paths, cons, base))]
@@ -124,7 +153,10 @@ class PairSolver:
                 if expansions >= self.node_limit:
                     return max(1, f - base)
                 expansions += 1
-                best = max(conflicts, key=lambda c: (classify(env, paths, cons, c), -c[0]))
+                best = min(
+                    conflicts,
+                    key=lambda c: split_order(classify(env, paths, cons, c), c, corridor_of),
+                )
                 kids = self.corridors.split(paths, cons, best) if self.corridors else None
                 for agent, changed in kids or split(env, cons, best):
                     other = b if agent == a else a
@@ -364,21 +396,8 @@ class _Search(Tree[_Node]):
         if node.prio is None:
             return min(node.conflicts)
         prio = node.prio
-        corridors = self.corridors.of if self.corridors is not None else {}
-
-        def rank(c: Conflict) -> tuple[int, int, Conflict]:
-            # within a class, the splits that resolve most at once go first: target
-            # conflicts, then those in corridors (measured: random-32-32-20 k=30 45 -> 11
-            # expansions, room-32-32-4 k=30 112 -> 53)
-            if c[1] == TARGET:
-                kind = 0
-            elif c[4] in corridors or c[5] in corridors:
-                kind = 1
-            else:
-                kind = 2
-            return (-prio[c], kind, c)
-
-        return min(node.conflicts, key=rank)
+        corridor_of = self.corridors.of if self.corridors is not None else {}
+        return min(node.conflicts, key=lambda c: split_order(prio[c], c, corridor_of))
 
     def expand(self, node: _Node) -> list[_Node] | None:
         """The children; None when a bypass made ``node`` conflict-free, none when a
