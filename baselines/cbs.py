@@ -9,7 +9,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from baselines import native
-from baselines.conflicts import TARGET, Conflict, ConflictTable, pair_key
+from baselines.conflicts import TARGET, VERTEX, Conflict, ConflictTable, pair_key
 from baselines.constraints import Constraints
 from baselines.corridor import Corridors
 from baselines.env import Env
@@ -22,6 +22,7 @@ from baselines.mdd import (
     min_vertex_cover,
     min_weighted_vertex_cover,
 )
+from baselines.rectangle import Rectangles
 from baselines.spacetime import Counters, plan_path
 from baselines.treesearch import (
     Child,
@@ -196,7 +197,7 @@ _PairNode = tuple[_PairView, _PairView, int]
 class _Node:
     """A constraint-tree node."""
 
-    __slots__ = ("conflicts", "cons", "cost", "depth", "h", "h_done", "paths", "prio")
+    __slots__ = ("conflicts", "cons", "cost", "depth", "h", "h_done", "paths", "prio", "rects")
 
     def __init__(
         self,
@@ -214,6 +215,8 @@ class _Node:
         self.h: float = 0
         self.h_done = False
         self.prio: dict[Conflict, int] | None = None
+        self.rects: dict[Conflict, list[Child]] = {}
+        """The rectangle split of each conflict that has one (rectangle reasoning)."""
 
 
 class CBS(TreeSearch):
@@ -252,6 +255,12 @@ class CBS(TreeSearch):
         corridor split once on when each may reach the other's entry (an end, its start
         or the other's goal), instead of once per time step; also in the WDG's two-agent
         searches. Counted in ``corridors``.
+    rectangle : bool, default False
+        Rectangle reasoning (:mod:`baselines.rectangle`): a non-cardinal vertex conflict
+        between two agents crossing an open box on shortest paths splits on two barriers
+        (each agent barred from the box's far side at the times it would get there) and
+        takes the class of that split. Counted in ``rectangles``. Off by default: on the
+        measured instances it fires rarely and saves no expansions (docs/baselines.md).
 
     Examples
     --------
@@ -270,7 +279,7 @@ class CBS(TreeSearch):
     """
 
     label = "CBS"
-    extra_stats = ("corridors",)
+    extra_stats = ("corridors", "rectangles")
 
     def __init__(
         self,
@@ -279,6 +288,7 @@ class CBS(TreeSearch):
         prioritize: bool = True,
         heuristic: str = "wdg",
         corridor: bool = True,
+        rectangle: bool = False,
     ) -> None:
         self.heuristic = check_choice(
             "heuristic", heuristic, HEURISTICS, meaning="CBS's high-level heuristics"
@@ -286,6 +296,7 @@ class CBS(TreeSearch):
         self.bypass = check_flag("bypass", bypass)
         self.prioritize = check_flag("prioritize", prioritize) or heuristic != "none"
         self.corridor = check_flag("corridor", corridor)
+        self.rectangle = check_flag("rectangle", rectangle)
 
     def tree(self, run: Run, root: Root) -> _Search:
         return _Search(self, run, root)
@@ -299,6 +310,10 @@ class _Search(Tree[_Node]):
     def __init__(self, planner: CBS, run: Run, root: Root) -> None:
         super().__init__(planner, run)
         self.corridors = Corridors(run.env) if planner.corridor else None
+        self.rectangles = Rectangles(run.env) if planner.rectangle else None
+        # each rectangle's split and class per pair of constraint sets (the nodes below the
+        # one that found it share them)
+        self._rect_kids: dict[tuple[Any, Constraints, Constraints], tuple[list[Child], int]] = {}
         self.pairs = (
             PairSolver(
                 run.env,
@@ -350,8 +365,41 @@ class _Search(Tree[_Node]):
 
     def _classify(self, node: _Node) -> None:
         prio = node.prio if node.prio is not None else {}
+        fresh = (
+            [c for c in node.conflicts if c[1] == VERTEX and c not in prio]
+            if self.rectangles
+            else ()
+        )
         classify_all(self.env, node.paths, node.cons, node.conflicts, prio)
         node.prio = prio
+        for c in fresh:
+            if prio[c] != CARDINAL:
+                self._rectangle(node, c)
+
+    def _rectangle(self, node: _Node, conflict: Conflict) -> None:
+        """Record the rectangle split of ``conflict`` in ``node`` where one applies and is
+        of no lower class than the plain split; the conflict then takes its class."""
+        assert self.rectangles is not None and node.prio is not None
+        corridor_of = self.corridors.of if self.corridors is not None else {}
+        if conflict[4] in corridor_of:
+            return  # the corridor split's case
+        found = self.rectangles.find(node.paths, conflict)
+        if found is None:
+            return
+        a, b = found.horizontal, found.vertical
+        key = (found, node.cons[a], node.cons[b])
+        hit = self._rect_kids.get(key)
+        if hit is None:
+            kids = found.children(node.cons, self.env.cells)
+            cls = 0
+            for agent, changed in kids:
+                cost = len(node.paths[agent]) - 1
+                cls += mdd_levels(self.env, agent, changed[agent], cost) is None
+            hit = self._rect_kids[key] = (kids, cls)
+        kids, cls = hit
+        if cls >= node.prio[conflict]:
+            node.rects[conflict] = kids
+            node.prio[conflict] = cls
 
     def _heuristic(self, node: _Node) -> float:
         assert node.prio is not None
@@ -442,7 +490,12 @@ class _Search(Tree[_Node]):
             return kids
 
     def _split(self, node: _Node, conflict: Conflict) -> list[Child]:
-        """The corridor split of ``conflict`` where it applies, else the plain one."""
+        """The rectangle or corridor split of ``conflict`` where one applies, else the plain
+        one."""
+        kids = node.rects.get(conflict)
+        if kids is not None:
+            self.stats["rectangles"] += 1
+            return kids
         if self.corridors is not None:
             kids = self.corridors.split(node.paths, node.cons, conflict)
             if kids is not None:

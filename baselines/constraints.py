@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from collections.abc import Set as AbstractSet
 from typing import Any
 
@@ -95,6 +96,18 @@ class Constraints:
         out.max_t = max(self.max_t, t)
         if cell == self.goal:
             out.goal_last = max(self.goal_last, t)
+        return out
+
+    def with_vertices(self, cells: int, visits: Iterable[tuple[int, int]]) -> Constraints:
+        """These constraints plus "not in ``cell`` at time ``t``" for each ``(cell, t)`` of
+        ``visits`` (rectangle reasoning's barriers)."""
+        out = self._copy()
+        visits = list(visits)
+        out.vertex = self.vertex | {t * cells + cell for cell, t in visits}
+        out.max_t = max(self.max_t, max((t for _, t in visits), default=-1))
+        held = [t for cell, t in visits if cell == self.goal]
+        if held:
+            out.goal_last = max(self.goal_last, *held)
         return out
 
     def with_edge(self, cells: int, u: int, v: int, t: int) -> Constraints:
