@@ -3,6 +3,8 @@ fewer nodes."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Iterator
+
 import numpy as np
 import pytest
 
@@ -27,6 +29,37 @@ def _solve(solver: CBS, problem, seconds: float = 3.0) -> int | str | None:
     ok, msg = execute(problem, paths)
     assert ok, msg
     return sum_of_costs(paths)
+
+
+def _agree(
+    problems: Iterable[Problem | None],
+    make: Callable[[], CBS],
+    reference: Callable[[Problem], int | str | None],
+    counter: str,
+) -> tuple[int, int]:
+    """Solve each problem with a fresh ``make()``; every cost that neither side timed out on
+    must equal ``reference``'s. Returns (problems compared, problems where ``counter`` fired)."""
+    compared = fired = 0
+    for problem in problems:
+        if problem is None:
+            continue
+        solver = make()
+        cost = _solve(solver, problem)
+        if cost == "timeout":
+            continue
+        expected = reference(problem)
+        if expected == "timeout":
+            continue
+        assert cost == expected
+        compared += 1
+        fired += solver.stats()[counter] > 0
+    return compared, fired
+
+
+def _plain_cbs(problem: Problem) -> int | str | None:
+    """Plain CBS's cost (its splits are the textbook ones): the reference where the oracle
+    cannot go."""
+    return _solve(CBS(corridor=False), problem)
 
 
 # -- corridors -----------------------------------------------------------------------------
@@ -89,19 +122,13 @@ def test_a_corridor_split_takes_the_segment_between_a_goal_or_start_and_an_end(s
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_corridor_reasoning_keeps_the_brute_force_optimum(at_goal):
     rng = np.random.default_rng(71 if at_goal == "stay" else 72)
-    decided = fired = 0
-    for _ in range(150):
-        h, w, k = int(rng.integers(3, 7)), int(rng.integers(3, 7)), int(rng.integers(2, 4))
-        problem = random_problem(rng, h, w, k, at_goal, density=0.3, max_steps=16)
-        if problem is None:
-            continue
-        solver = CBS()
-        cost = _solve(solver, problem)
-        if cost == "timeout":
-            continue
-        assert cost == optimal_cost(problem)
-        decided += 1
-        fired += solver.stats()["corridors"] > 0
+
+    def problems() -> Iterator[Problem | None]:
+        for _ in range(150):
+            h, w, k = int(rng.integers(3, 7)), int(rng.integers(3, 7)), int(rng.integers(2, 4))
+            yield random_problem(rng, h, w, k, at_goal, density=0.3, max_steps=16)
+
+    decided, fired = _agree(problems(), CBS, optimal_cost, "corridors")
     assert decided >= 120 and fired >= 3
 
 
@@ -110,20 +137,11 @@ def test_corridor_reasoning_keeps_the_brute_force_optimum(at_goal):
 def test_corridor_reasoning_keeps_plain_cbs_costs_on_crowded_maps(at_goal):
     # too many agents for the oracle; plain CBS (its splits are the textbook ones) is it
     rng = np.random.default_rng(73 if at_goal == "stay" else 74)
-    compared = fired = 0
-    for _ in range(60):
-        k = int(rng.integers(4, 9))
-        problem = random_problem(rng, 8, 8, k, at_goal, density=0.3, max_steps=40)
-        if problem is None:
-            continue
-        solver = CBS()
-        cost = _solve(solver, problem)
-        reference = _solve(CBS(corridor=False), problem)
-        if "timeout" in (cost, reference):
-            continue
-        assert cost == reference
-        compared += 1
-        fired += solver.stats()["corridors"] > 0
+    problems = (
+        random_problem(rng, 8, 8, int(rng.integers(4, 9)), at_goal, density=0.3, max_steps=40)
+        for _ in range(60)
+    )
+    compared, fired = _agree(problems, CBS, _plain_cbs, "corridors")
     assert compared >= 50 and fired >= 5
 
 
@@ -173,18 +191,10 @@ def test_two_agents_crossing_an_open_room_take_one_rectangle_split(at_goal):
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_rectangle_reasoning_keeps_the_brute_force_optimum(at_goal):
     rng = np.random.default_rng(91 if at_goal == "stay" else 92)
-    decided = fired = 0
-    for _ in range(200):
-        problem = _crossing(rng, at_goal)
-        if problem is None:
-            continue
-        solver = CBS(rectangle=True, heuristic="none")
-        cost = _solve(solver, problem)
-        if cost == "timeout":
-            continue
-        assert cost == optimal_cost(problem)
-        decided += 1
-        fired += solver.stats()["rectangles"] > 0
+    problems = (_crossing(rng, at_goal) for _ in range(200))
+    decided, fired = _agree(
+        problems, lambda: CBS(rectangle=True, heuristic="none"), optimal_cost, "rectangles"
+    )
     assert decided >= 100 and fired >= 20
 
 
@@ -192,17 +202,6 @@ def test_rectangle_reasoning_keeps_the_brute_force_optimum(at_goal):
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_rectangle_reasoning_keeps_plain_cbs_costs_on_crowded_maps(at_goal):
     rng = np.random.default_rng(93 if at_goal == "stay" else 94)
-    compared = fired = 0
-    for _ in range(150):
-        problem = _crossing(rng, at_goal, extra=int(rng.integers(2, 7)))
-        if problem is None:
-            continue
-        solver = CBS(rectangle=True)
-        cost = _solve(solver, problem)
-        reference = _solve(CBS(corridor=False), problem)
-        if "timeout" in (cost, reference):
-            continue
-        assert cost == reference
-        compared += 1
-        fired += solver.stats()["rectangles"] > 0
+    problems = (_crossing(rng, at_goal, extra=int(rng.integers(2, 7))) for _ in range(150))
+    compared, fired = _agree(problems, lambda: CBS(rectangle=True), _plain_cbs, "rectangles")
     assert compared >= 60 and fired >= 10
