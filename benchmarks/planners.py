@@ -8,10 +8,12 @@ component kept connected), agents that stay at their goals, random distinct star
 goals. For 10, 20, 30, 50 and 100 agents it prints, per solver, the instances solved
 within the time limit (each plan checked in the simulator), the mean sum of costs, the
 mean lower bound (ECBS), the mean and largest planning time of the solved ones, and the
-mean high- and low-level expansions; then the issue's targets against the C++ figures.
+mean high- and low-level expansions; then the speed targets of an earlier round, stated
+in seconds on this machine. The C++ references, measured beside ours on the same
+instances, are ``benchmarks/references.py``.
 
 A solver is not run at a size after a size where it solved nothing, and CBS not above
-50 agents unless ``--full`` (C++ CBS already times out at 30). ``--full`` runs every
+50 agents unless ``--full``. ``--full`` runs every
 solver at every size with 10 instances. ``--multi K`` adds the paper's multi-robot suite
 (``scenarios/paper/multi.toml``, first K instances of each map) for ECBS (w = 1.03) and
 HCA*, through the runner, printing success rate and mean planning time.
@@ -40,13 +42,6 @@ __all__ = ["main"]
 SOLVERS = ("cbs", "ecbs:w=1.3", "ecbs:w=1.03", "hca")
 SIZES = (10, 20, 30, 50, 100)
 OBSTACLES = 204
-CPP = {  # seconds, from the issue (libMultiRobotPlanning's C++ on this kind of machine)
-    ("ecbs:w=1.3", 100): "0.25 s",
-    ("ecbs:w=1.03", 50): "timeout (120 s); EECBS 0.4 s",
-    ("ecbs:w=1.03", 100): "EECBS 2 s",
-    ("cbs", 20): "0.03 s",
-    ("cbs", 30): "timeout (60 s)",
-}
 
 
 def instance(agents: int, index: int) -> Problem:
@@ -167,7 +162,7 @@ def _cbs_solved(c: Cell, limit: float) -> Verdict:
 
 
 TARGETS: tuple[tuple[tuple[str, int], str, Callable[[Cell, float], Verdict]], ...] = (
-    (("ecbs:w=1.3", 100), "ECBS w=1.3, 100 agents: within 4x of C++ 0.25 s", _ecbs_fast),
+    (("ecbs:w=1.3", 100), "ECBS w=1.3, 100 agents: mean at most 1 s", _ecbs_fast),
     (("ecbs:w=1.03", 50), "ECBS w=1.03, 50 agents: solved within 10 s", _ecbs_solved),
     (("cbs", 30), "CBS solves 30 agents", _cbs_solved),
 )
@@ -177,7 +172,7 @@ TARGETS: tuple[tuple[tuple[str, int], str, Callable[[Cell, float], Verdict]], ..
 def targets(results: dict[tuple[str, int], Cell], limit: float) -> bool:
     """Print the issue's speed targets; True if all that were measured are met."""
     ok = True
-    print("\ntargets (C++ figures from the issue, this machine for ours):")
+    print("\ntargets (this machine):")
 
     def line(name: str, met: bool | None, detail: str) -> None:
         nonlocal ok
@@ -192,14 +187,6 @@ def targets(results: dict[tuple[str, int], Cell], limit: float) -> bool:
             line(name, None, "not run")
         else:
             line(name, *verdict)
-    for (spec, n), ref in CPP.items():
-        c = results.get((spec, n))
-        ours = (
-            f"{statistics.fmean(c.times):.3f} s ({c.solved}/{c.tried})"
-            if c and c.times
-            else (f"0/{c.tried}" if c else "not run")
-        )
-        print(f"  C++ {spec} {n} agents: {ref:<30} ours: {ours}")
     return ok
 
 
