@@ -5,12 +5,24 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
+from functools import cached_property
 
+import numpy as np
+
+from baselines.distances import distance_maps
 from mapfbench.grid import Position
 from mapfbench.problem import Problem
 from mapfbench.solvers import NoSolution
 
-__all__ = ["Env", "check_problem", "exhaustive_unsolvable", "path_cost", "to_positions"]
+__all__ = [
+    "Env",
+    "check_problem",
+    "exhaustive_unsolvable",
+    "path_cost",
+    "path_ends",
+    "to_positions",
+    "trimmed_paths",
+]
 
 
 class Env:
@@ -27,8 +39,10 @@ class Env:
         Number of grid cells ``N`` (free or not).
     moves : list of list of int
         Successors of each cell: its free neighbours, then the cell itself (wait).
+    dist : numpy.ndarray of int64, shape (n, cells)
+        ``dist[i, cell]``: true distance from ``cell`` to agent ``i``'s goal, -1 if none.
     h : list of list of int
-        ``h[i][cell]``: true distance from ``cell`` to agent ``i``'s goal, -1 if none.
+        ``dist`` as lists (the Python searches index them), made on first use.
     horizon : int
         ``problem.max_steps``: no path is longer.
     """
@@ -45,11 +59,12 @@ class Env:
         self.starts = [int(r) * w + int(c) for r, c in problem.starts.tolist()]
         self.goals = [int(r) * w + int(c) for r, c in problem.goals.tolist()]
         self.moves = [[*nb, c] for c, nb in enumerate(grid.neighbor_lists)]
-        if self.n:
-            dist = grid.distance_maps(problem.goals).reshape(self.n, -1)
-            self.h = [row.tolist() for row in dist]
-        else:
-            self.h = []
+        self.dist = distance_maps(grid, problem.goals)
+
+    @cached_property
+    def h(self) -> list[list[int]]:
+        """``dist`` as one list per agent."""
+        return [row.tolist() for row in self.dist]
 
     def pos(self, cell: int) -> Position:
         r, c = divmod(cell, self.width)
@@ -65,6 +80,48 @@ def to_positions(env: Env, paths: Sequence[Sequence[int]]) -> list[list[Position
     """Cell-id paths as lists of ``(row, col)``."""
     w = env.width
     return [[divmod(c, w) for c in p] for p in paths]
+
+
+def path_ends(visits: np.ndarray) -> np.ndarray:
+    """Each agent's path length once cut after its last move (it waits there anyway).
+
+    Parameters
+    ----------
+    visits : numpy.ndarray of int, shape (T, agents)
+        Every agent's cell at each time; -1 once the agent has left (``disappear``).
+
+    Returns
+    -------
+    numpy.ndarray of int64, shape (agents,)
+        The number of cells of each path: 1 + the time of its last move (1 if none).
+
+    Examples
+    --------
+    >>> path_ends(np.array([[0, 5], [1, 5], [1, 6], [1, -1]])).tolist()
+    [2, 3]
+    """
+    steps = len(visits)
+    if steps < 2:
+        return np.ones(visits.shape[1], dtype=np.int64)
+    moved = (visits[1:] != visits[:-1]) & (visits[1:] >= 0)
+    last = steps - 2 - np.argmax(moved[::-1], axis=0)
+    return np.where(moved.any(axis=0), last + 2, 1).astype(np.int64)
+
+
+def trimmed_paths(visits: np.ndarray, width: int) -> list[list[Position]]:
+    """One ``(row, col)`` path per agent from its cells at each time, cut by :func:`path_ends`.
+
+    Examples
+    --------
+    >>> trimmed_paths(np.array([[0, 5], [1, 5], [1, 6], [1, -1]]), width=4)
+    [[(0, 0), (0, 1)], [(1, 1), (1, 1), (1, 2)]]
+    """
+    columns = np.ascontiguousarray(np.asarray(visits).T)
+    rows, cols = columns // width, columns % width
+    return [
+        list(zip(r[:end].tolist(), c[:end].tolist(), strict=True))
+        for r, c, end in zip(rows, cols, path_ends(visits).tolist(), strict=True)
+    ]
 
 
 def check_problem(problem: Problem) -> None:

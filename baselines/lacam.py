@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from baselines.env import path_ends, trimmed_paths
 from baselines.pibt import PIBTCore
 from mapfbench.errors import SolverError
 from mapfbench.grid import Position
@@ -232,7 +233,7 @@ class LaCAM(Planner):
                 continue
             if best is None and node.config == goals:
                 best = node
-                first = (time.perf_counter() - began, _soc(_configs(node)))
+                first = (time.perf_counter() - began, _soc(node))
                 if not self.star:
                     break
                 continue
@@ -273,15 +274,10 @@ class LaCAM(Planner):
                 raise NoSolution("lacam: search exhausted, no joint plan reaches every goal")
             raise TimeoutError("lacam: deadline passed before a plan was found")
         assert first is not None
-        paths = _paths(_configs(best), n)
         self._stats.update(
-            first_solution_s=first[0],
-            first_cost=first[1],
-            final_cost=sum(len(p) - 1 for p in paths),
-            final_loss=best.g,
+            first_solution_s=first[0], first_cost=first[1], final_cost=_soc(best), final_loss=best.g
         )
-        w = grid.width
-        return [[divmod(c, w) for c in p] for p in paths]
+        return trimmed_paths(_visits(best), grid.width)
 
     def stats(self) -> dict[str, float | int]:
         """``first_solution_s``, ``first_cost`` and ``final_cost`` (sums of costs),
@@ -319,28 +315,16 @@ def _rewire(frm: _High, to: _High, cost: int) -> list[_High]:
     return cheaper
 
 
-def _configs(node: _High) -> list[Config]:
-    """The configurations from the start to ``node`` along the best parents."""
+def _visits(node: _High) -> np.ndarray:
+    """The configurations from the start to ``node`` along the best parents, (T, agents)."""
     out: list[Config] = []
     cur: _High | None = node
     while cur is not None:
         out.append(cur.config)
         cur = cur.parent
-    return out[::-1]
+    return np.array(out[::-1], dtype=np.int64)
 
 
-def _paths(configs: list[Config], n: int) -> list[list[int]]:
-    """One path per agent, each cut after its last move (it waits there anyway)."""
-    paths = []
-    for i in range(n):
-        p = [c[i] for c in configs]
-        end = len(p)
-        while end > 1 and p[end - 2] == p[end - 1]:
-            end -= 1
-        paths.append(p[:end])
-    return paths
-
-
-def _soc(configs: list[Config]) -> int:
-    """The sum of costs (last arrivals) of the plan through ``configs``."""
-    return sum(len(p) - 1 for p in _paths(configs, len(configs[0])))
+def _soc(node: _High) -> int:
+    """The sum of costs (last arrivals) of the plan through ``node``."""
+    return int((path_ends(_visits(node)) - 1).sum())

@@ -53,7 +53,6 @@ def mdd_levels(env: Env, agent: int, cons: Constraints, cost: int) -> list[list[
         return cache[cost]
     N = env.cells
     moves = env.moves
-    h = env.h[agent]
     goal = env.goals[agent]
     stay = env.stay
     vset, eset, cmax = cons.vertex, cons.edge, cons.max_t
@@ -71,6 +70,7 @@ def mdd_levels(env: Env, agent: int, cons: Constraints, cost: int) -> list[list[
         cache[cost] = found
         return found
 
+    h = env.h[agent]
     fwd: list[set[int]] = [{s}]
     for t in range(1, cost + 1):
         nxt: set[int] = set()

@@ -114,5 +114,5 @@ def search_env(compiled: ModuleType, env: Any, agent: int) -> Any:
         mirror = compiled.SearchEnv(env.moves, env.cells, env.n)
         _SEARCH_ENVS[env] = mirror
     if not mirror.has_h(agent):
-        mirror.set_h(agent, env.h[agent])
+        mirror.set_h(agent, env.dist[agent])
     return mirror

@@ -16,6 +16,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from baselines import native
+from baselines.distances import distance_maps
+from baselines.env import trimmed_paths
 from baselines.independent import solver_rng
 from mapfbench.actions import IDLE, actions_of_moves
 from mapfbench.grid import Position
@@ -25,6 +27,9 @@ from mapfbench.problem import Problem
 from mapfbench.solvers import Planner, Policy
 
 __all__ = ["PIBT", "PIBTCore", "PIBTPlanner"]
+
+ROLLOUT_CHUNK = 64
+"""Steps the compiled rollout takes per call (their tie-breaking draws are made at once)."""
 
 
 class PIBTCore:
@@ -69,7 +74,7 @@ class PIBTCore:
         """Distance maps ``(len(goals), cells)``; a cell that cannot reach the goal ranks
         after every cell that can."""
         grid = self._grid
-        dist = grid.distance_maps(goals).reshape(len(goals), grid.size)  # there may be none
+        dist = distance_maps(grid, goals)  # there may be none
         return np.where(dist < 0, grid.size + 1, dist)
 
     def set_goals(self, agents: np.ndarray, goals: np.ndarray) -> None:
@@ -128,6 +133,57 @@ class PIBTCore:
             else:
                 self.priority[i] += 1.0
         return [nxt[i] if active[i] else cur[i] for i in range(n)]
+
+    def rollout(
+        self, cur: list[int], steps: int, deadline: float | None, *, disappear: bool
+    ) -> np.ndarray:
+        """:meth:`step` on the static map from ``cur`` until every agent stands on its goal
+        (``disappear``: has arrived, and left) or ``steps`` steps; the cells visited.
+
+        Returns
+        -------
+        numpy.ndarray of int64, shape (steps taken + 1, agents)
+            Row ``t`` holds every agent's cell at time ``t`` (row 0 is ``cur``); with
+            ``disappear``, -1 once the agent has left (an agent starting on its goal has
+            arrived at time 0). The compiled core runs :data:`ROLLOUT_CHUNK` steps per
+            call and draws their tie-breakers at once: the same numbers as step by step,
+            so the same cells, but the stream is left further on.
+
+        Raises
+        ------
+        TimeoutError
+            If ``deadline`` (a ``time.perf_counter()`` value) passes between steps (the
+            compiled core: between chunks).
+        """
+        n = len(cur)
+        active = [not (disappear and c == g) for c, g in zip(cur, self.goals, strict=True)]
+        rows = [np.array(cur, dtype=np.int64).reshape(1, n)]
+        compiled = self._compiled
+        done = 0
+        while done < steps:
+            if not any(a and c != g for a, c, g in zip(active, cur, self.goals, strict=True)):
+                break
+            if deadline is not None and time.perf_counter() > deadline:
+                raise TimeoutError("pibt: deadline passed")
+            if compiled is None:
+                cur = self.step(cur, active, set())
+                rows.append(np.array([[c if a else -1 for c, a in zip(cur, active, strict=True)]]))
+                for i in range(n):
+                    active[i] = active[i] and not (disappear and cur[i] == self.goals[i])
+                done += 1
+                continue
+            ties = self._rng.random((min(ROLLOUT_CHUNK, steps - done), n, 5))
+            taken, visits, cur, active = compiled.pibt_rollout(
+                self._graph, self._dist, cur, active, self.priority, self.goals, ties,
+                self.swap, disappear,
+            )  # fmt: skip
+            self.steps += taken
+            self._count_compiled()
+            rows.append(visits[:taken])
+            done += taken
+            if taken < len(ties):
+                break
+        return np.concatenate(rows).astype(np.int64, copy=False)
 
     def _count_compiled(self) -> None:
         """Move the compiled step's counters into this run's."""
@@ -373,30 +429,12 @@ class PIBTPlanner(Planner):
         """
         core = PIBTCore(problem, self.seed, swap=self.swap)
         grid = problem.grid
-        n = problem.num_agents
-        disappear = problem.at_goal == "disappear"
         cur = (problem.starts[:, 0] * grid.width + problem.starts[:, 1]).tolist()
-        # in disappear mode an agent starting on its goal arrives at step 0 (semantics.md)
-        active = [not (disappear and c == g) for c, g in zip(cur, core.goals, strict=True)]
-        cells = [[c] for c in cur]
-        for _ in range(problem.max_steps):
-            if not any(a and c != g for a, c, g in zip(active, cur, core.goals, strict=True)):
-                break
-            if deadline is not None and time.perf_counter() > deadline:
-                raise TimeoutError("pibt: deadline passed")
-            cur = core.step(cur, active, set())
-            for i in range(n):
-                if active[i]:
-                    cells[i].append(cur[i])
-                    active[i] = not (disappear and cur[i] == core.goals[i])
+        visits = core.rollout(
+            cur, problem.max_steps, deadline, disappear=problem.at_goal == "disappear"
+        )
         self._stats = core.stats()
-        paths: list[list[Position]] = []
-        for p in cells:
-            end = len(p)
-            while end > 1 and p[end - 2] == p[end - 1]:
-                end -= 1  # the agent waits there anyway once its path ends
-            paths.append([grid.pos(c) for c in p[:end]])
-        return paths
+        return trimmed_paths(visits, grid.width)
 
     def stats(self) -> dict[str, float | int]:
         """``steps``, ``inherits``, ``backtracks`` and ``swaps`` of the last plan."""

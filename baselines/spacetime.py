@@ -34,7 +34,15 @@ import time
 from baselines import native
 from baselines.conflicts import EDGE, TARGET, VERTEX, Conflict, ConflictTable, pair_key
 from baselines.constraints import Constraints
-from baselines.env import Env, check_problem, exhaustive_unsolvable, path_cost, to_positions
+from baselines.env import (
+    Env,
+    check_problem,
+    exhaustive_unsolvable,
+    path_cost,
+    path_ends,
+    to_positions,
+    trimmed_paths,
+)
 
 __all__ = [
     "EDGE",
@@ -50,8 +58,10 @@ __all__ = [
     "exhaustive_unsolvable",
     "pair_key",
     "path_cost",
+    "path_ends",
     "plan_path",
     "to_positions",
+    "trimmed_paths",
 ]
 
 _EPS = 1e-9

@@ -20,6 +20,7 @@ import pytest
 from baselines import native
 from baselines.conflicts import ConflictTable
 from baselines.constraints import Constraints
+from baselines.distances import distance_maps
 from baselines.env import Env
 from baselines.spacetime import FOCAL_BUDGET, Counters, plan_path
 from mapfbench.grid import Grid
@@ -127,6 +128,24 @@ def _both(env, cons, **kwargs):
         return result, counters.ll_expanded, counters.ll_searches
 
     return on_both_cores(run)
+
+
+@needs_core
+def test_compiled_distance_maps_equal_the_grids(compiled):
+    rng = np.random.default_rng(20261218)
+    for _ in range(300):
+        rows, cols = (int(x) for x in rng.integers(1, 13, 2))
+        blocked = rng.random((rows, cols)) < rng.uniform(0.0, 0.6)  # often several components
+        grid = Grid(blocked)
+        free = np.argwhere(~blocked)
+        if not len(free):
+            continue
+        sources = free[rng.choice(len(free), size=min(len(free), 4), replace=False)]
+        found = distance_maps(grid, sources)
+        assert found.dtype == np.int64
+        assert np.array_equal(found, grid.distance_maps(sources).reshape(len(sources), -1))
+    with pytest.raises(ValueError, match="not a free cell"):
+        distance_maps(Grid(np.array([[True, False]])), np.array([[0, 0]]))
 
 
 @needs_core

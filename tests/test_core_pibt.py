@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from baselines.lacam import ConstrainedPIBT
-from baselines.pibt import PIBTCore, PIBTPlanner
+from baselines.pibt import ROLLOUT_CHUNK, PIBTCore, PIBTPlanner
 from mapfbench.grid import Grid
 from mapfbench.problem import AtGoal, Problem
 from mapfbench.solvers import NoSolution, Planner, make
@@ -157,3 +157,23 @@ def test_pibt_and_lacam_plan_the_same_on_both_cores(compiled, name):
         assert fast == slow, f"{name}, case {case}"
         solved += isinstance(slow[0], list)
     assert solved > 10
+
+
+@pytest.mark.parametrize("swap", [False, True])
+@needs_core
+def test_the_compiled_rollout_crosses_its_chunks_as_the_reference_steps(compiled, swap):
+    rng = np.random.default_rng(20261218)
+    steps = 3 * ROLLOUT_CHUNK + 5
+    long_runs = 0
+    for case in range(40):
+        p = _random_problem(rng, crowded=True)
+        problem = Problem(p.grid, p.starts, p.goals, steps, at_goal=p.at_goal, seed=case)
+
+        def run() -> tuple[list[list[tuple[int, int]]], dict[str, Any]]:
+            planner = PIBTPlanner(seed=case, swap=swap)  # noqa: B023
+            return planner.plan(problem), planner.stats()  # noqa: B023
+
+        fast, slow = on_both_cores(run)
+        assert fast == slow, f"case {case}"
+        long_runs += slow[1]["steps"] > 2 * ROLLOUT_CHUNK
+    assert long_runs > 0  # some runs ran into the third chunk

@@ -233,9 +233,43 @@ void check_ids(const PIBTGraph& g, const std::vector<int32_t>& cells,
   }
 }
 
-// The step's setup and cleanup around PIBTGraph::run.
+// The step's setup and cleanup around PIBTGraph::run, on checked inputs: dist (agents,
+// cells) and tie (agents, 5) as row-major pointers.
 // agents: those that take part, ascending (the Python dict of the cells held now is built
 // in that order), order: the same by priority.
+bool assign_checked(PIBTGraph& g, const int64_t* dist, const std::vector<int32_t>& cur,
+                    const std::vector<int32_t>& agents, const std::vector<int32_t>& order,
+                    std::vector<int32_t>& nxt, const std::vector<int32_t>& blocked,
+                    const double* tie, const std::vector<int32_t>& goals, bool swap,
+                    bool stop_on_failure) {
+  auto& touched = g.touched_;
+  touched.clear();
+  for (const int32_t c : blocked) {
+    g.blocked_.at(static_cast<std::size_t>(c)) = 1;
+    touched.push_back(c);
+  }
+  for (const int32_t i : agents) {
+    g.occ_now_[cur[i]] = i;  // later agents overwrite, as the Python dict does
+    touched.push_back(cur[i]);
+  }
+  const auto n = static_cast<int64_t>(cur.size());
+  for (int64_t i = 0; i < n; ++i) {
+    if (nxt[i] >= 0) {
+      g.occ_next_[nxt[i]] = static_cast<int32_t>(i);
+      touched.push_back(nxt[i]);
+    }
+  }
+  const bool ok = g.run(cur, order, nxt, dist, g.cells(), tie, goals, swap, stop_on_failure);
+  for (const int32_t c : touched) {
+    g.occ_now_[c] = -1;
+    g.occ_next_[c] = -1;
+    g.blocked_[c] = 0;
+  }
+  touched.clear();
+  return ok;
+}
+
+// assign_checked from Python values: nxt, or None if stop_on_failure and an agent failed.
 py::object assign(PIBTGraph& g, const Dist& dist, const std::vector<int32_t>& cur,
                   const std::vector<int32_t>& agents, const std::vector<int32_t>& order,
                   std::vector<int32_t>& nxt, const py::handle& blocked, const Tie& tie,
@@ -248,33 +282,57 @@ py::object assign(PIBTGraph& g, const Dist& dist, const std::vector<int32_t>& cu
   }
   check_ids(g, cur, order, n);
   check_ids(g, goals, {}, n);
-  auto& touched = g.touched_;
-  touched.clear();
-  for (auto item : blocked) {
-    const auto c = item.cast<int32_t>();
-    g.blocked_.at(static_cast<std::size_t>(c)) = 1;
-    touched.push_back(c);
+  std::vector<int32_t> cells;
+  for (auto item : blocked) cells.push_back(item.cast<int32_t>());
+  check_ids(g, cells, {}, n);
+  if (!assign_checked(g, dist.data(), cur, agents, order, nxt, cells, tie.data(), goals, swap,
+                      stop_on_failure)) {
+    return py::none();
   }
-  for (const int32_t i : agents) {
-    g.occ_now_[cur[i]] = i;  // later agents overwrite, as the Python dict does
-    touched.push_back(cur[i]);
+  return py::cast(nxt);
+}
+
+// One step of PIBTCore.step on checked inputs: every active agent's next cell (inactive
+// agents keep theirs); the priorities p updated in place.
+std::vector<int32_t> step_checked(PIBTGraph& g, const int64_t* dist,
+                                  const std::vector<int32_t>& cur,
+                                  const std::vector<bool>& active, double* p,
+                                  const std::vector<int32_t>& goals,
+                                  const std::vector<int32_t>& blocked, const double* tie,
+                                  bool swap) {
+  const auto n = static_cast<int32_t>(cur.size());
+  std::vector<int32_t> agents;
+  for (int32_t i = 0; i < n; ++i) {
+    if (active[i]) agents.push_back(i);
   }
-  for (int64_t i = 0; i < n; ++i) {
-    if (nxt[i] >= 0) {
-      g.occ_next_[nxt[i]] = static_cast<int32_t>(i);
-      touched.push_back(nxt[i]);
+  const std::vector<int32_t> order = by_priority(p, agents);
+  std::vector<int32_t> nxt(cur.size(), -1);
+  assign_checked(g, dist, cur, agents, order, nxt, blocked, tie, goals, swap, false);
+  for (const int32_t i : order) {
+    if (nxt[i] == goals[i]) {
+      p[i] -= std::floor(p[i]);
+    } else {
+      p[i] += 1.0;
     }
   }
-  const bool ok = g.run(cur, order, nxt, dist.data(), dist.shape(1), tie.data(), goals, swap,
-                        stop_on_failure);
-  for (const int32_t c : touched) {
-    g.occ_now_[c] = -1;
-    g.occ_next_[c] = -1;
-    g.blocked_[c] = 0;
+  for (int32_t i = 0; i < n; ++i) {
+    if (!active[i]) nxt[i] = cur[i];
   }
-  touched.clear();
-  if (!ok) return py::none();
-  return py::cast(nxt);
+  return nxt;
+}
+
+// Shapes and ranges of a step's inputs (PIBTCore.step and .rollout).
+void check_step(const PIBTGraph& g, const Dist& dist, const std::vector<int32_t>& cur,
+                const std::vector<bool>& active, const py::array_t<double, py::array::c_style>& p,
+                const std::vector<int32_t>& goals) {
+  const auto n = static_cast<int64_t>(cur.size());
+  if (static_cast<int64_t>(active.size()) != n || p.ndim() != 1 || p.shape(0) != n ||
+      static_cast<int64_t>(goals.size()) != n) {
+    throw std::invalid_argument("pibt_step: one flag, one priority and one goal per agent");
+  }
+  check_dist(g, dist, n);
+  check_ids(g, cur, {}, n);
+  check_ids(g, goals, {}, n);
 }
 
 // An order (agent ids) as a vector.
@@ -405,32 +463,51 @@ void bind_pibt(py::module_& m) {
          const std::vector<bool>& active, py::array_t<double, py::array::c_style> priority,
          const std::vector<int32_t>& goals, const py::handle& blocked, const Tie& tie,
          bool swap) {
-        // PIBTCore.step: every active agent's next cell; the priorities updated in place
-        const auto n = static_cast<int32_t>(cur.size());
-        if (active.size() != cur.size() || priority.ndim() != 1 || priority.shape(0) != n) {
-          throw std::invalid_argument("pibt_step: one flag and one priority per agent");
+        check_step(g, dist, cur, active, priority, goals);
+        const auto n = static_cast<int64_t>(cur.size());
+        if (tie.ndim() != 2 || tie.shape(0) != n || tie.shape(1) != 5) {
+          throw std::invalid_argument("pibt_step: tie (agents, 5) expected");
         }
-        std::vector<int32_t> agents;
-        for (int32_t i = 0; i < n; ++i) {
-          if (active[i]) agents.push_back(i);
-        }
-        double* p = priority.mutable_data();
-        const std::vector<int32_t> order = by_priority(p, agents);
-        std::vector<int32_t> nxt(cur.size(), -1);
-        assign(g, dist, cur, agents, order, nxt, blocked, tie, goals, swap, false);
-        for (const int32_t i : order) {
-          if (nxt[i] == goals[i]) {
-            p[i] -= std::floor(p[i]);
-          } else {
-            p[i] += 1.0;
-          }
-        }
-        for (int32_t i = 0; i < n; ++i) {
-          if (!active[i]) nxt[i] = cur[i];
-        }
-        return nxt;
+        std::vector<int32_t> cells;
+        for (auto item : blocked) cells.push_back(item.cast<int32_t>());
+        check_ids(g, cells, {}, n);
+        return step_checked(g, dist.data(), cur, active, priority.mutable_data(), goals, cells,
+                            tie.data(), swap);
       },
       "PIBTCore.step (see there).");
+  m.def(
+      "pibt_rollout",
+      [](PIBTGraph& g, const Dist& dist, std::vector<int32_t> cur, std::vector<bool> active,
+         py::array_t<double, py::array::c_style> priority, const std::vector<int32_t>& goals,
+         const Tie& ties, bool swap, bool disappear) {
+        // PIBTCore.rollout's loop for ties.shape[0] steps at most: (steps, visits, cur,
+        // active), visits[t, i] the cell agent i moved to at step t, -1 if it had left
+        check_step(g, dist, cur, active, priority, goals);
+        const auto n = static_cast<int64_t>(cur.size());
+        if (ties.ndim() != 3 || ties.shape(1) != n || ties.shape(2) != 5) {
+          throw std::invalid_argument("pibt_rollout: ties (steps, agents, 5) expected");
+        }
+        const int64_t most = ties.shape(0);
+        py::array_t<int32_t> visits({most, n});
+        int32_t* out = visits.mutable_data();
+        double* p = priority.mutable_data();
+        const std::vector<int32_t> none;
+        int64_t steps = 0;
+        for (; steps < most; ++steps) {
+          bool moving = false;
+          for (int64_t i = 0; i < n && !moving; ++i) moving = active[i] && cur[i] != goals[i];
+          if (!moving) break;
+          cur = step_checked(g, dist.data(), cur, active, p, goals, none,
+                             ties.data() + steps * n * 5, swap);
+          int32_t* row = out + steps * n;
+          for (int64_t i = 0; i < n; ++i) {
+            row[i] = active[i] ? cur[i] : -1;
+            if (active[i] && disappear && cur[i] == goals[i]) active[i] = false;
+          }
+        }
+        return py::make_tuple(steps, visits, cur, active);
+      },
+      "The loop of PIBTCore.rollout (see there).");
   m.def("pibt_generate", &generate, "ConstrainedPIBT.generate (see there).");
 }
 

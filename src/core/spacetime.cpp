@@ -4,6 +4,7 @@
 // reference): same node order, same FOCAL keys, same tie-breaking, so both give the same path.
 // The FOCAL key that Python packs into one integer is kept here as the tuple it encodes.
 
+#include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
@@ -299,7 +300,13 @@ PYBIND11_MODULE(_core, m) {
       .def(py::init<const std::vector<std::vector<int>>&, int, int>(), py::arg("moves"),
            py::arg("cells"), py::arg("agents"))
       .def("has_h", &SearchEnv::has_h, py::arg("agent"))
-      .def("set_h", &SearchEnv::set_h, py::arg("agent"), py::arg("h"));
+      .def(
+          "set_h",
+          [](SearchEnv& env, int agent, const py::array_t<int32_t, py::array::c_style |
+                                                                py::array::forcecast>& h) {
+            env.set_h(agent, std::vector<int32_t>(h.data(), h.data() + h.size()));
+          },
+          py::arg("agent"), py::arg("h"));
   py::class_<CountTable>(m, "CountTable")
       .def(py::init<int64_t>(), py::arg("cells"))
       .def("add", &CountTable::add, py::arg("path"))
@@ -312,4 +319,5 @@ PYBIND11_MODULE(_core, m) {
   bind_pibt(m);
   bind_cover(m);
   bind_classify(m);
+  bind_distances(m);
 }
