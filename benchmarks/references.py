@@ -73,9 +73,9 @@ class Outcome:
     cpu_s: float | None
     """CPU seconds; None if the run failed or passed the limit."""
     cost: int | None
-    """Sum of costs of the plan; None without one."""
+    """Sum of costs of the plan; None without one, or if it leaves an agent short of its goal."""
     note: str = ""
-    """Why there is no plan (``timeout``, ``no solution``, ``invalid plan``)."""
+    """Why there is no cost (``timeout``, ``no solution``, ``unsolved``, ``invalid plan``)."""
 
 
 def instance(map_name: str, agents: int, scen: int) -> Instance:
@@ -119,6 +119,8 @@ def run_ours(spec: str, inst: Instance, limit: float) -> Outcome:
     plan = Plan(source=inst.problem.name, agents=len(paths), positions=positions)
     p = inst.problem
     verdict = check_plan(p.grid, p.starts, p.goals, plan, name=p.name)
+    if verdict.violation is not None and verdict.violation.kind == "goal":
+        return Outcome(cpu, None, "unsolved")  # a planner that stopped short (PIBT)
     if verdict.cost is None:
         return Outcome(None, None, f"invalid plan ({verdict.violation})")
     return Outcome(cpu, verdict.cost)
@@ -163,7 +165,9 @@ def _seconds(o: Outcome | None) -> str:
 
 
 def _cost(o: Outcome | None) -> str:
-    return str(o.cost) if o is not None and o.cost is not None else "-"
+    if o is None or o.cost is None:
+        return o.note if o is not None and o.note == "unsolved" else "-"
+    return str(o.cost)
 
 
 def _ratio(ours: Outcome, ref: Outcome | None) -> str:
