@@ -10,6 +10,7 @@ from collections.abc import Callable
 from baselines.cbs import PairSolver
 from baselines.conflicts import TARGET, Conflict, pair_key
 from baselines.constraints import Constraints
+from baselines.corridor import Corridors
 from baselines.mdd import (
     CARDINAL,
     classify,
@@ -216,10 +217,17 @@ class ECBS(TreeSearch):
         ``w * LB`` (less the estimated cost of the node's other conflicts, at most
         ``FLEX_STEPS`` steps longer); the kid keeps ``cost <= w * LB``, so the bound
         holds. Applied every time, flex drains the slack early and hurts (measured).
+    corridor : bool, default False
+        Corridor reasoning as in :class:`~baselines.cbs.CBS` (:mod:`baselines.corridor`;
+        EECBS uses it too): a conflict of two agents meeting head-on in a corridor is split
+        once, on the corridor, and so in the WDG pair searches. The split is sound (every
+        plan survives in a child), so the bound holds. Off by default, so that existing
+        results stay as they are: it changes 18 of the paper multi-robot suite's 300 ECBS
+        plans (sums of costs -4 to +6). Counted in ``corridors``.
     """
 
     label = "ECBS"
-    extra_stats = ("lb",)
+    extra_stats = ("lb", "corridors")
 
     def __init__(
         self,
@@ -230,12 +238,14 @@ class ECBS(TreeSearch):
         prioritize: bool = True,
         heuristic: str = "wdg",
         flex: bool = True,
+        corridor: bool = False,
     ) -> None:
         self.w = check_float("w", w, at_least=1.0, meaning="the suboptimality bound")
         self.heuristic = check_choice(
             "heuristic", heuristic, HEURISTICS, meaning="ECBS's lower-bound heuristics"
         )
         self.flex = check_flag("flex", flex)
+        self.corridor = check_flag("corridor", corridor)
         self.explicit = check_flag("explicit", explicit)
         self.bypass = check_flag("bypass", bypass)
         self.prioritize = check_flag("prioritize", prioritize)
@@ -255,7 +265,12 @@ class _Search(Tree[_Node]):
         self.dep: dict[tuple[Constraints, Constraints], bool] = {}
         self.opt_paths: dict[Constraints, tuple[int, ...]] = {}
         wdg = planner.heuristic == "wdg"
-        self.pairs = PairSolver(run.env, run.counters, weighted=True) if wdg else None
+        self.corridors = Corridors(run.env) if planner.corridor else None
+        self.pairs = (
+            PairSolver(run.env, run.counters, weighted=True, corridors=self.corridors)
+            if wdg
+            else None
+        )
         self.tie = itertools.count()
         self.cleanup: list[tuple[int, int, _Node]] = []
         self.open: list[tuple[int, int, int, _Node]] = []
@@ -458,7 +473,12 @@ class _Search(Tree[_Node]):
             pair = (conflict[2], conflict[3])
             # target conflicts repeat on a pair by nature (target reasoning handles them)
             streak = node.streak + 1 if pair == node.pair and conflict[1] != TARGET else 1
-            for agent, changed in split(self.env, view.cons, conflict):
+            children = None
+            if self.corridors is not None:
+                children = self.corridors.split(view.paths, view.cons, conflict)
+            if children is not None:
+                self.stats["corridors"] += 1
+            for agent, changed in children or split(self.env, view.cons, conflict):
                 other = pair[1] if agent == pair[0] else pair[0]
                 kid = self._child(view, agent, changed, other, streak >= FLEX_STREAK)
                 if kid is not None:

@@ -20,6 +20,7 @@ VARIANTS = [
     {"explicit": False},
     {"flex": False},
     {"heuristic": "none", "bypass": False, "prioritize": False},
+    {"corridor": True},
 ]
 
 
@@ -70,6 +71,33 @@ def test_bound_one_is_optimal_on_tiny_instances(at_goal):
         assert solver.stats()["lb"] <= opt
         decided += 1
     assert decided >= 25
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_corridor_reasoning_keeps_bound_one_optimal(at_goal):
+    # corridor-dense tiny maps, where the corridor split fires; with w = 1 ECBS is optimal,
+    # so a split that lost the optimum would show as a higher cost
+    rng = np.random.default_rng(75 if at_goal == "stay" else 76)
+    decided = fired = 0
+    for _ in range(120):
+        h, w, k = int(rng.integers(3, 7)), int(rng.integers(3, 7)), int(rng.integers(2, 4))
+        problem = random_problem(rng, h, w, k, at_goal, density=0.3, max_steps=16)
+        if problem is None:
+            continue
+        opt = optimal_cost(problem)
+        solver = ECBS(w=1.0, corridor=True)
+        try:
+            paths = solver.plan(problem, soon(3.0))
+        except NoSolution:
+            assert opt is None
+            continue
+        except TimeoutError:
+            continue
+        assert sum_of_costs(paths) == opt
+        decided += 1
+        fired += solver.stats()["corridors"] > 0
+    assert decided >= 80 and fired >= 3
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
