@@ -1,6 +1,6 @@
 """Types of the compiled search core (src/core/*.cpp), built by ``pip install``."""
 
-from collections.abc import Callable, Sequence, Set
+from collections.abc import Callable, Iterator, Sequence, Set
 
 import numpy as np
 import numpy.typing as npt
@@ -21,6 +21,32 @@ class CountTable:
     def set_rest(self, cell: int, t: int) -> None: ...
     def del_rest(self, cell: int) -> None: ...
 
+class MapView:
+    """A read-only view of one of a ``Reservations``' maps (the searches read it in place)."""
+
+    def __len__(self) -> int: ...
+    def __contains__(self, key: int) -> bool: ...
+    def __iter__(self) -> Iterator[int]: ...
+    def get(self, key: int, default: int | None = None) -> int | None: ...
+
+class Reservations:
+    """``baselines.hca.Reservations``'s table: reserved states, reversed moves, resting goals."""
+
+    def __init__(self, cells: int) -> None: ...
+    def reserve(self, path: Sequence[int], t0: int, rest: bool) -> None: ...
+    def last(self, cell: int) -> int:
+        """The last reserved time of ``cell`` (-1: never)."""
+    @property
+    def rest_max(self) -> int: ...
+    @property
+    def max_t(self) -> int: ...
+    @property
+    def vertex(self) -> MapView: ...
+    @property
+    def edge(self) -> MapView: ...
+    @property
+    def rest(self) -> MapView: ...
+
 def search(
     env: SearchEnv,
     agent: int,
@@ -33,9 +59,9 @@ def search(
     L: int,
     h0: int,
     cmax: int,
-    vertex: Set[int],
-    edge: Set[int],
-    rest: dict[int, int] | None,
+    vertex: Set[int] | MapView,
+    edge: Set[int] | MapView,
+    rest: dict[int, int] | MapView | None,
     cat: CountTable | None,
     catmax: int,
     rest_conflicts: bool,

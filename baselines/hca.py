@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
+from baselines import native
 from baselines.constraints import Constraints
 from baselines.env import Env, check_problem, to_positions
 from baselines.independent import solver_rng
@@ -23,48 +25,101 @@ class Reservations:
     reverse of every reserved move (``(t * N + v) * N + u`` for a move ``u -> v`` arriving
     at ``t``), so a later agent cannot swap with it; ``rest`` maps the goal of an agent
     that rests there (``stay`` mode) to the time from which it holds it for ever.
+
+    With the compiled core (:mod:`baselines.native`) when the table is made, the table
+    lives there (``table``, a ``_core.Reservations``; None without it) and ``vertex``,
+    ``edge`` and ``rest`` are built from it when read. The constraints then hold read-only
+    views of its maps, which the compiled search reads in place instead of converting
+    sets that grow with every agent planned.
     """
 
     def __init__(self, env: Env) -> None:
         self.env = env
         self.N = env.cells
-        self.vertex: set[int] = set()
-        self.edge: set[int] = set()
-        self.rest: dict[int, int] = {}
-        self.max_t = -1
+        compiled = native.CORE
+        self.table: Any = None
+        if compiled is not None and native.fits(env):
+            self.table = compiled.Reservations(self.N)
+            return
+        self._vertex: set[int] = set()
+        self._edge: set[int] = set()
+        self._rest: dict[int, int] = {}
+        self._max_t = -1
         self._visits: dict[int, int] = {}  # cell -> last reserved time
+
+    @property
+    def vertex(self) -> set[int]:
+        """``t * N + cell`` for every reserved (cell, time)."""
+        if self.table is None:
+            return self._vertex
+        return set(self.table.vertex)
+
+    @property
+    def edge(self) -> set[int]:
+        """``(t * N + v) * N + u`` for every reserved move ``u -> v`` arriving at ``t``."""
+        if self.table is None:
+            return self._edge
+        return set(self.table.edge)
+
+    @property
+    def rest(self) -> dict[int, int]:
+        """Goal -> the time from which its resting agent holds it for ever."""
+        if self.table is None:
+            return self._rest
+        view = self.table.rest
+        return {cell: view.get(cell) for cell in view}
+
+    @property
+    def max_t(self) -> int:
+        """The last reserved time (-1 when empty)."""
+        if self.table is None:
+            return self._max_t
+        max_t: int = self.table.max_t
+        return max_t
 
     def reserve(self, path: tuple[int, ...], t0: int = 0, rest: bool = False) -> None:
         """Reserve ``path`` (cells from time ``t0``); with ``rest`` its last cell for ever."""
+        if self.table is not None:
+            self.table.reserve(path, t0, rest)
+            return
         N = self.N
         prev = -1
         visits = self._visits
         for k, c in enumerate(path):
             t = t0 + k
-            self.vertex.add(t * N + c)
+            self._vertex.add(t * N + c)
             if k and c != prev:
-                self.edge.add((t * N + c) * N + prev)
+                self._edge.add((t * N + c) * N + prev)
             if visits.get(c, -1) < t:
                 visits[c] = t
             prev = c
         t_last = t0 + len(path) - 1
-        self.max_t = max(self.max_t, t_last)
+        self._max_t = max(self._max_t, t_last)
         if rest:
-            self.rest[path[-1]] = t_last
+            self._rest[path[-1]] = t_last
 
     def constraints(self, agent: int) -> Constraints:
         """The reservations as hard constraints for ``agent`` (a live view, not a copy)."""
         goal = self.env.goals[agent]
         cons = Constraints.__new__(Constraints)
         cons.goal = goal
-        cons.vertex = self.vertex
-        cons.edge = self.edge
-        cons.rest = self.rest or None
-        cons.rest_max = max(self.rest.values()) if self.rest else -1
+        table = self.table
+        if table is None:
+            cons.vertex = self._vertex
+            cons.edge = self._edge
+            cons.rest = self._rest or None
+            cons.rest_max = max(self._rest.values()) if self._rest else -1
+            cons.max_t = self._max_t
+            # the agent may rest on its goal only after the last reservation of that cell
+            cons.goal_last = self._visits.get(goal, -1)
+        else:
+            cons.vertex = table.vertex
+            cons.edge = table.edge
+            cons.rest = table.rest or None
+            cons.rest_max = table.rest_max
+            cons.max_t = table.max_t
+            cons.goal_last = table.last(goal)
         cons.max_len = 1 << 30
-        cons.max_t = self.max_t
-        # the agent may rest on its goal only after the last reservation of that cell
-        cons.goal_last = self._visits.get(goal, -1)
         cons.opt = None
         cons._mdd = {}
         return cons

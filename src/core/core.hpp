@@ -96,5 +96,6 @@ void bind_conflicts(py::module_& m);
 void bind_pibt(py::module_& m);
 void bind_cover(py::module_& m);
 void bind_classify(py::module_& m);
+void bind_reservations(py::module_& m);
 
 }  // namespace mapfcore

@@ -16,6 +16,7 @@
 
 #include "core.hpp"
 #include "intmap.hpp"
+#include "reservations.hpp"
 
 namespace mapfcore {
 
@@ -103,10 +104,11 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
   const int32_t* h = env.h_.at(static_cast<std::size_t>(agent)).data();
   const int* offsets = env.offsets_.data();
   const int* succ = env.succ_.data();
-  IntMap vset = set_of(vertex);
-  IntMap eset = set_of(edge);
-  const bool has_rest = !rest.is_none();
-  const IntMap rmap = rest_of(rest);
+  // HCA*'s reservations are read in place (MapView); Python sets are converted per call
+  IntMap converted[3];
+  const IntMap& vset = read_set(vertex, converted[0]);
+  const IntMap& eset = read_set(edge, converted[1]);
+  const IntMap* rmap = read_rest(rest, converted[2]);
 
   // fut[t]: the other agents' visits of the goal after time t (stay), as _later_visits.
   std::vector<int64_t> fut;
@@ -237,8 +239,8 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
         if (vset.contains(nt * N + nc)) continue;
         if (nc != cell && eset.contains((nt * N + cell) * N + nc)) continue;
       }
-      if (has_rest) {
-        const int64_t* r0 = rmap.find(nc);
+      if (rmap != nullptr) {
+        const int64_t* r0 = rmap->find(nc);
         if (r0 != nullptr && nt >= *r0) continue;
       }
       int64_t hv = h[nc];
@@ -312,4 +314,5 @@ PYBIND11_MODULE(_core, m) {
   bind_pibt(m);
   bind_cover(m);
   bind_classify(m);
+  bind_reservations(m);
 }
