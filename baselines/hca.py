@@ -38,8 +38,9 @@ class Reservations:
         self.N = env.cells
         compiled = native.CORE
         self.table: Any = None
-        if compiled is not None and native.fits(env):
-            self.table = compiled.Reservations(self.N)
+        if compiled is not None and native.fits(env) and env.n:
+            # on the successors the searches walk (the distance map of agent 0 comes along)
+            self.table = compiled.Reservations(native.search_env(compiled, env, 0))
             return
         self._vertex: set[int] = set()
         self._edge: set[int] = set()

@@ -66,15 +66,19 @@ def test_compiled_hca_plans_equal_the_python_reference_on_random_instances(compi
 
 @needs_core
 def test_compiled_reservations_hold_the_python_tables(compiled):
+    # overlapping random walks, some jumping between cells or starting before the first
+    # (which the table's dense bytes cannot hold: it falls back to its maps)
     rng = np.random.default_rng(20261219)
+    found = 0
     for case in range(CASES):
         env = Env(_random_problem(rng, crowded=True))
-        steps = []  # (path, t0, rest): random walks, some revisiting cells and resting goals
+        steps = []  # (path, t0, rest)
         for _ in range(int(rng.integers(1, 8))):
             cell = int(rng.choice(env.starts))
             path = [cell]
             for _ in range(int(rng.integers(0, 12))):
-                cell = int(rng.choice(env.moves[cell]))
+                jump = rng.random() < 0.02
+                cell = int(rng.choice(env.goals if jump else env.moves[cell]))
                 path.append(cell)
             steps.append((tuple(path), int(rng.integers(0, 5)), bool(rng.random() < 0.5)))
         agent = int(rng.integers(0, env.n))
@@ -84,12 +88,17 @@ def test_compiled_reservations_hold_the_python_tables(compiled):
             for path, t0, rest in steps:  # noqa: B023
                 res.reserve(path, t0=t0, rest=rest)
             cons = res.constraints(agent)  # noqa: B023
-            return (res.table is None, res.vertex, res.edge, res.rest, res.max_t,
-                    cons.max_t, cons.rest_max, cons.goal_last, cons.rest is None)  # fmt: skip
+            counters = Counters()
+            planned = plan_path(env, agent, cons, counters=counters)  # noqa: B023
+            return (res.table is None, res.vertex, res.edge, res.rest, res.max_t, cons.max_t,
+                    cons.rest_max, cons.goal_last, cons.rest is None, planned,
+                    counters.ll_expanded)  # fmt: skip
 
         fast, slow = on_both_cores(run)
         assert fast[0] is False and slow[0] is True  # one table in the core, one in Python
         assert fast[1:] == slow[1:], f"case {case}"
+        found += slow[-2] is not None
+    assert CASES // 3 < found < CASES
 
 
 @needs_core

@@ -13,6 +13,12 @@
 
 namespace mapfcore {
 
+Reservations::Reservations(const SearchEnv& env) : env_(&env), cells_(env.cells_) {
+  for (std::size_t c = 0; c + 1 < env.offsets_.size(); ++c) {
+    if (env.offsets_[c + 1] - env.offsets_[c] > 7) dense_ok_ = false;  // bit 7 is kHeld
+  }
+}
+
 void Reservations::reserve(const py::handle& path, int64_t t0, bool rest_there) {
   const std::vector<int32_t> cells = cells_of(path);
   const int64_t N = cells_;
@@ -29,6 +35,45 @@ void Reservations::reserve(const py::handle& path, int64_t t0, bool rest_there) 
   const int64_t t_last = t0 + static_cast<int64_t>(cells.size()) - 1;
   max_t = std::max(max_t, t_last);
   if (rest_there) rest[cells.back()] = t_last;
+  if (dense_ok_) densify(cells, t0);
+}
+
+void Reservations::densify(const std::vector<int32_t>& cells, int64_t t0) {
+  if (t_lo_ < 0) t_lo_ = t0;
+  if (t0 < t_lo_) return drop_dense();
+  const int64_t N = cells_;
+  const auto need = static_cast<std::size_t>((max_t - t_lo_ + 1) * N);
+  if (dense_.size() < need) dense_.resize(need, 0);
+  const int* offsets = env_->offsets_.data();
+  const int* succ = env_->succ_.data();
+  int64_t prev = -1;
+  for (std::size_t k = 0; k < cells.size(); ++k) {
+    const int64_t c = cells[k];
+    uint8_t& b = dense_[static_cast<std::size_t>((t0 + static_cast<int64_t>(k) - t_lo_) * N + c)];
+    b |= kHeld;
+    if (k && c != prev) {
+      // prev's index among c's successors; a jump from elsewhere is never looked up
+      for (int j = 0; offsets[c] + j < offsets[c + 1]; ++j) {
+        if (succ[offsets[c] + j] == prev) b |= static_cast<uint8_t>(1u << j);
+      }
+    }
+    prev = c;
+  }
+}
+
+void Reservations::drop_dense() {
+  dense_ok_ = false;
+  dense_.clear();
+  dense_.shrink_to_fit();
+}
+
+const Reservations* dense_table(const py::handle& vertex, const py::handle& edge,
+                                const SearchEnv& env) {
+  if (!py::isinstance<MapView>(vertex) || !py::isinstance<MapView>(edge)) return nullptr;
+  const auto& v = vertex.cast<const MapView&>();
+  const auto& e = edge.cast<const MapView&>();
+  if (v.table != e.table || v.map != &v.table->vertex || e.map != &e.table->edge) return nullptr;
+  return v.table->env() == &env ? v.table : nullptr;
 }
 
 int64_t Reservations::rest_max() const {
@@ -62,7 +107,7 @@ py::list keys_of(const MapView& v) {
 // The getter of a view of one map of the table; the view keeps the table alive.
 template <IntMap Reservations::*Member>
 py::cpp_function view_of() {
-  return py::cpp_function([](const Reservations& r) { return MapView{&(r.*Member)}; },
+  return py::cpp_function([](const Reservations& r) { return MapView{&(r.*Member), &r}; },
                           py::keep_alive<0, 1>());
 }
 
@@ -81,7 +126,7 @@ void bind_reservations(py::module_& m) {
           },
           py::arg("key"), py::arg("default") = py::none());
   py::class_<Reservations>(m, "Reservations")
-      .def(py::init<int64_t>(), py::arg("cells"))
+      .def(py::init<const SearchEnv&>(), py::arg("env"), py::keep_alive<1, 2>())
       .def("reserve", &Reservations::reserve, py::arg("path"), py::arg("t0"), py::arg("rest"))
       .def("last", &Reservations::last, py::arg("cell"))
       .def_property_readonly("rest_max", &Reservations::rest_max)

@@ -109,6 +109,7 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
   const IntMap& vset = read_set(vertex, converted[0]);
   const IntMap& eset = read_set(edge, converted[1]);
   const IntMap* rmap = read_rest(rest, converted[2]);
+  const Reservations* dense = dense_table(vertex, edge, env);
 
   // fut[t]: the other agents' visits of the goal after time t (stay), as _later_visits.
   std::vector<int64_t> fut;
@@ -232,10 +233,14 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
     const bool check = nt <= cmax;
     const bool use_cat = cat != nullptr && nt <= catmax;
     const int64_t cell = node.cell;
+    const uint8_t* row = dense != nullptr && check ? dense->row(nt) : nullptr;
     for (int m = offsets[cell]; m < offsets[cell + 1]; ++m) {
       const int64_t nc = succ[m];
       if (nc == cell && collapsed) continue;
-      if (check) {
+      if (row != nullptr) {  // the same two checks, on the table's dense bytes
+        if (row[nc] & Reservations::kHeld) continue;
+        if (nc != cell && (row[cell] >> (m - offsets[cell])) & 1) continue;
+      } else if (check) {
         if (vset.contains(nt * N + nc)) continue;
         if (nc != cell && eset.contains((nt * N + cell) * N + nc)) continue;
       }
