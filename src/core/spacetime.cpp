@@ -17,6 +17,7 @@
 
 #include "core.hpp"
 #include "intmap.hpp"
+#include "reservations.hpp"
 
 namespace mapfcore {
 
@@ -104,10 +105,12 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
   const int32_t* h = env.h_.at(static_cast<std::size_t>(agent)).data();
   const int* offsets = env.offsets_.data();
   const int* succ = env.succ_.data();
-  IntMap vset = set_of(vertex);
-  IntMap eset = set_of(edge);
-  const bool has_rest = !rest.is_none();
-  const IntMap rmap = rest_of(rest);
+  // HCA*'s reservations are read in place (MapView); Python sets are converted per call
+  IntMap converted[3];
+  const IntMap& vset = read_set(vertex, converted[0]);
+  const IntMap& eset = read_set(edge, converted[1]);
+  const IntMap* rmap = read_rest(rest, converted[2]);
+  const Reservations* dense = dense_table(vertex, edge, env);
 
   // fut[t]: the other agents' visits of the goal after time t (stay), as _later_visits.
   std::vector<int64_t> fut;
@@ -231,15 +234,19 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
     const bool check = nt <= cmax;
     const bool use_cat = cat != nullptr && nt <= catmax;
     const int64_t cell = node.cell;
+    const uint8_t* row = dense != nullptr && check ? dense->row(nt) : nullptr;
     for (int m = offsets[cell]; m < offsets[cell + 1]; ++m) {
       const int64_t nc = succ[m];
       if (nc == cell && collapsed) continue;
-      if (check) {
+      if (row != nullptr) {  // the same two checks, on the table's dense bytes
+        if (row[nc] & Reservations::kHeld) continue;
+        if (nc != cell && (row[cell] >> (m - offsets[cell])) & 1) continue;
+      } else if (check) {
         if (vset.contains(nt * N + nc)) continue;
         if (nc != cell && eset.contains((nt * N + cell) * N + nc)) continue;
       }
-      if (has_rest) {
-        const int64_t* r0 = rmap.find(nc);
+      if (rmap != nullptr) {
+        const int64_t* r0 = rmap->find(nc);
         if (r0 != nullptr && nt >= *r0) continue;
       }
       int64_t hv = h[nc];
@@ -320,4 +327,5 @@ PYBIND11_MODULE(_core, m) {
   bind_cover(m);
   bind_classify(m);
   bind_distances(m);
+  bind_reservations(m);
 }
