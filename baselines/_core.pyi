@@ -10,7 +10,7 @@ class SearchEnv:
 
     def __init__(self, moves: Sequence[Sequence[int]], cells: int, agents: int) -> None: ...
     def has_h(self, agent: int) -> bool: ...
-    def set_h(self, agent: int, h: Sequence[int]) -> None: ...
+    def set_h(self, agent: int, h: npt.NDArray[np.integer] | Sequence[int]) -> None: ...
 
 class CountTable:
     """A ConflictTable's ``V``, ``E`` and ``rest`` as agent counts."""
@@ -144,6 +144,26 @@ def pibt_step(
     /,
 ) -> list[int]:
     """``PIBTCore.step``; ``priority`` is updated in place."""
+
+def pibt_rollout(
+    graph: PIBTGraph,
+    dist: npt.NDArray[np.int64],
+    cur: Sequence[int],
+    active: Sequence[bool],
+    priority: npt.NDArray[np.float64],
+    goals: Sequence[int],
+    ties: npt.NDArray[np.float64],
+    swap: bool,
+    disappear: bool,
+    /,
+) -> tuple[int, npt.NDArray[np.int32], list[int], list[bool]]:
+    """``PIBTCore.rollout``'s loop for at most ``len(ties)`` steps: (steps taken, the cell
+    each agent moved to per step, -1 once it left; the cells and flags after them)."""
+
+def distance_maps(
+    blocked: npt.NDArray[np.bool_], sources: npt.NDArray[np.int64]
+) -> npt.NDArray[np.int64]:
+    """``Grid.distance_maps`` by breadth-first search, flat: (len(sources), H * W)."""
 
 def pibt_generate(
     graph: PIBTGraph,
