@@ -253,6 +253,14 @@ class ECBS(TreeSearch):
     def tree(self, run: Run, root: Root) -> _Search:
         return _Search(self, run, root)
 
+    def stats(self) -> dict[str, float | int]:
+        """The tree search's counters, ``lb``, and ``corridors`` with ``corridor = true``
+        (without it the results keep the columns they had before the option)."""
+        out = super().stats()
+        if not self.corridor:
+            out.pop("corridors", None)
+        return out
+
 
 class _Search(Tree[_Node]):
     """One ECBS run: CLEANUP on ``LB(N)``, OPEN on ``f^`` (EES) and FOCAL by conflicts."""
