@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from baselines.cbs import CBS
 from baselines.ecbs import ECBS
 from mapfbench import solvers
+from mapfbench.problem import Problem
 from mapfbench.scenario import build_problem, load_suite
 from mapfbench.solvers import NoSolution
 from tests.baselines._oracle import execute, optimal_cost, random_problem
@@ -49,6 +50,20 @@ def test_cost_within_w_of_cbs_and_lower_bound_below_the_optimum(at_goal, w):
     assert checked >= 10
 
 
+def _optimal(solver: ECBS, problem: Problem, opt: int | None, seconds: float) -> bool:
+    """Whether ``solver`` planned ``problem`` within ``seconds``; its cost must then be the
+    oracle's ``opt``, and an unsolvable verdict needs ``opt`` None."""
+    try:
+        paths = solver.plan(problem, soon(seconds))
+    except NoSolution:
+        assert opt is None
+        return False
+    except TimeoutError:
+        return False
+    assert sum_of_costs(paths) == opt
+    return True
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_bound_one_is_optimal_on_tiny_instances(at_goal):
@@ -60,14 +75,8 @@ def test_bound_one_is_optimal_on_tiny_instances(at_goal):
             continue
         opt = optimal_cost(problem)
         solver = ECBS(w=1.0)
-        try:
-            paths = solver.plan(problem, soon(2.0))
-        except NoSolution:
-            assert opt is None
+        if not _optimal(solver, problem, opt, 2.0):
             continue
-        except TimeoutError:
-            continue
-        assert sum_of_costs(paths) == opt
         assert solver.stats()["lb"] <= opt
         decided += 1
     assert decided >= 25
@@ -85,16 +94,9 @@ def test_corridor_reasoning_keeps_bound_one_optimal(at_goal):
         problem = random_problem(rng, h, w, k, at_goal, density=0.3, max_steps=16)
         if problem is None:
             continue
-        opt = optimal_cost(problem)
         solver = ECBS(w=1.0, corridor=True)
-        try:
-            paths = solver.plan(problem, soon(3.0))
-        except NoSolution:
-            assert opt is None
+        if not _optimal(solver, problem, optimal_cost(problem), 3.0):
             continue
-        except TimeoutError:
-            continue
-        assert sum_of_costs(paths) == opt
         decided += 1
         fired += solver.stats()["corridors"] > 0
     assert decided >= 80 and fired >= 3
