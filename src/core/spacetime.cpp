@@ -11,7 +11,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <functional>
+#include <memory>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -69,18 +70,95 @@ struct Node {
   int64_t fc;  // focal conflicts
 };
 
-// The FOCAL key (a, b, c, index), smallest first; see _focal_keys in spacetime.py.
-struct Key {
+// The FOCAL key (a, b, c, index), smallest first; see _focal_keys in spacetime.py. Two
+// layouts of the same order: Key3 holds the fields as they are; Key2 packs them into two
+// words (a, sign-flipped, in hi; b, c, index in lo), which needs b, c < 2^16.
+struct Key3 {
   int64_t a;
   int64_t b;
   int64_t c;
   uint32_t idx;
-  bool operator>(const Key& o) const {
+  static Key3 make(int64_t a, int64_t b, int64_t c, uint32_t idx) { return {a, b, c, idx}; }
+  uint32_t index() const { return idx; }
+  bool operator>(const Key3& o) const {
     if (a != o.a) return a > o.a;
     if (b != o.b) return b > o.b;
     if (c != o.c) return c > o.c;
     return idx > o.idx;
   }
+};
+
+struct Key2 {
+  uint64_t hi;
+  uint64_t lo;
+  static Key2 make(int64_t a, int64_t b, int64_t c, uint32_t idx) {
+    return {static_cast<uint64_t>(a) ^ (uint64_t{1} << 63),
+            (static_cast<uint64_t>(b) << 48) | (static_cast<uint64_t>(c) << 32) | idx};
+  }
+  uint32_t index() const { return static_cast<uint32_t>(lo); }
+  bool operator>(const Key2& o) const { return hi > o.hi || (hi == o.hi && lo > o.lo); }
+};
+
+// A binary min-heap (the FOCAL list). Its keys are distinct (they end in the node index), so
+// it pops them in the same order as any other heap.
+template <class K>
+class MinHeap {
+ public:
+  void clear() { v_.clear(); }
+  bool empty() const { return v_.empty(); }
+  std::size_t size() const { return v_.size(); }
+  std::vector<K>& items() { return v_; }
+  void push(K k) {
+    std::size_t i = v_.size();
+    v_.push_back(k);
+    K* a = v_.data();
+    while (i > 0) {
+      const std::size_t p = (i - 1) >> 1;
+      if (!(a[p] > k)) break;
+      a[i] = a[p];
+      i = p;
+    }
+    a[i] = k;
+  }
+  K pop() {
+    K* a = v_.data();
+    const K top = a[0];
+    const K last = v_.back();
+    v_.pop_back();
+    const std::size_t n = v_.size();
+    if (n == 0) return top;
+    std::size_t i = 0;
+    while (true) {
+      std::size_t c = 2 * i + 1;
+      if (c >= n) break;
+      if (c + 1 < n && a[c] > a[c + 1]) ++c;
+      if (!(last > a[c])) break;
+      a[i] = a[c];
+      i = c;
+    }
+    a[i] = last;
+    return top;
+  }
+  void heapify() {
+    const std::size_t n = v_.size();
+    for (std::size_t s = n / 2; s-- > 0;) {
+      K* a = v_.data();
+      const K x = a[s];
+      std::size_t i = s;
+      while (true) {
+        std::size_t c = 2 * i + 1;
+        if (c >= n) break;
+        if (c + 1 < n && a[c] > a[c + 1]) ++c;
+        if (!(x > a[c])) break;
+        a[i] = a[c];
+        i = c;
+      }
+      a[i] = x;
+    }
+  }
+
+ private:
+  std::vector<K> v_;
 };
 
 int bit_length(int64_t x) {
@@ -92,29 +170,85 @@ int bit_length(int64_t x) {
   return n;
 }
 
-}  // namespace
+// The states (t, c) of t0 <= t <= S + 1 kept as a flat array at (t - t0) * N + c when there
+// are at most this many, instead of hashed.
+constexpr int64_t kFlatMax = int64_t{1} << 22;
 
-// Returns (code, path, f_min, expanded): code 0 found, 1 no path, 2 deadline passed.
-py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, int64_t gmax,
-                 int64_t hold, int64_t S, int64_t L, int64_t h0, int64_t cmax,
-                 const py::object& vertex, const py::object& edge, const py::object& rest,
-                 const CountTable* cat, int64_t catmax, bool rest_conflicts, bool stay, double w,
-                 int64_t flex, bool has_t_end, int64_t t_end, bool has_deadline, double deadline,
-                 int64_t budget, const py::object& clock) {
+// Storage that one search leaves to the next (capacity only; every search starts empty):
+// the search runs at about a hundred nodes, where allocating and clearing were a large share.
+struct Scratch {
+  std::vector<Node> nodes;
+  std::vector<uint8_t> status;
+  std::vector<int64_t> cnt;
+  std::vector<std::vector<uint32_t>> buckets;
+  std::vector<uint32_t> waiting;
+  MinHeap<Key2> focal2;
+  MinHeap<Key3> focal3;
+  // best as a flat array: (gen << 32) | node index, an entry of another gen is absent
+  std::vector<uint64_t> flat;
+  uint64_t gen = 0;
+  IntMap best{1024};
+};
+
+thread_local Scratch shared_scratch;
+thread_local bool scratch_busy = false;
+
+// Marks the shared scratch in use for its lifetime; a search started meanwhile (from Python
+// that the first one ran) gets its own.
+struct ScratchLease {
+  ScratchLease() : owner(!scratch_busy) {
+    if (owner) scratch_busy = true;
+  }
+  ~ScratchLease() {
+    if (owner) scratch_busy = false;
+  }
+  bool owner;
+};
+
+struct Args {
+  const SearchEnv& env;
+  int agent, goal, s;
+  int64_t t0, gmax, hold, S, L, h0, cmax;
+  const py::object &vertex, &edge, &rest;
+  const CountTable* cat;
+  int64_t catmax;
+  bool rest_conflicts, stay;
+  double w;
+  int64_t flex;
+  bool has_t_end;
+  int64_t t_end;
+  bool has_deadline;
+  double deadline;
+  int64_t budget;
+  const py::object& clock;
+};
+
+template <class Key, bool kFlat>
+py::tuple run(const Args& A, Scratch& sc) {
+  const SearchEnv& env = A.env;
+  const int goal = A.goal;
+  const int s = A.s;
+  const int64_t t0 = A.t0, gmax = A.gmax, hold = A.hold, S = A.S, L = A.L, h0 = A.h0;
+  const int64_t cmax = A.cmax, catmax = A.catmax, flex = A.flex, t_end = A.t_end;
+  const int64_t budget = A.budget;
+  const bool has_t_end = A.has_t_end, has_deadline = A.has_deadline;
+  const bool rest_conflicts = A.rest_conflicts;
+  const double w = A.w, deadline = A.deadline;
+  const CountTable* cat = A.cat;
   const int64_t N = env.cells_;
-  const int32_t* h = env.h_.at(static_cast<std::size_t>(agent)).data();
+  const int32_t* h = env.h_.at(static_cast<std::size_t>(A.agent)).data();
   const int* offsets = env.offsets_.data();
   const int* succ = env.succ_.data();
   // HCA*'s reservations are read in place (MapView); Python sets are converted per call
   IntMap converted[3];
-  const IntMap& vset = read_set(vertex, converted[0]);
-  const IntMap& eset = read_set(edge, converted[1]);
-  const IntMap* rmap = read_rest(rest, converted[2]);
-  const Reservations* dense = dense_table(vertex, edge, env);
+  const IntMap& vset = read_set(A.vertex, converted[0]);
+  const IntMap& eset = read_set(A.edge, converted[1]);
+  const IntMap* rmap = read_rest(A.rest, converted[2]);
+  const Reservations* dense = dense_table(A.vertex, A.edge, env);
 
   // fut[t]: the other agents' visits of the goal after time t (stay), as _later_visits.
   std::vector<int64_t> fut;
-  if (stay && cat != nullptr) {
+  if (A.stay && cat != nullptr) {
     std::vector<int64_t> visits(static_cast<std::size_t>(catmax + 1));
     bool any = false;
     for (int64_t t = 0; t <= catmax; ++t) {
@@ -141,15 +275,42 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
   int64_t c0 = base;
   if (has_fut && s == goal && t0 >= hold) c0 = fut[std::min(t0, S + 1)];
 
-  std::vector<Node> nodes;
-  nodes.reserve(1024);
+  std::vector<Node>& nodes = sc.nodes;
+  nodes.clear();
   nodes.push_back({s, static_cast<int32_t>(t0), 0, -1, 0, h0, c0});
-  std::vector<uint8_t> status(1, 0);  // 0 open, 1 closed, 2 superseded
-  IntMap best(1024);
-  best[t0 * N + s] = 0;
-  std::vector<Key> focal{{c0, h0, gtop, 0}};
-  std::vector<std::vector<uint32_t>> buckets;
-  std::vector<int64_t> cnt;
+  std::vector<uint8_t>& status = sc.status;  // 0 open, 1 closed, 2 superseded
+  status.assign(1, 0);
+  // best: the (t, cell) -> node index map
+  uint64_t* flat = nullptr;
+  uint64_t tag = 0;
+  IntMap& best = sc.best;
+  if constexpr (kFlat) {
+    const auto area = static_cast<std::size_t>((S + 2 - t0) * N);
+    if (sc.flat.size() < area) sc.flat.resize(area, 0);
+    if (++sc.gen >> 32) {  // the tags ran out: start over
+      std::fill(sc.flat.begin(), sc.flat.end(), 0);
+      sc.gen = 1;
+    }
+    flat = sc.flat.data();
+    tag = sc.gen << 32;
+    flat[s] = tag;  // node 0 at (t0, s)
+  } else {
+    best.reset(1024);
+    best[t0 * N + s] = 0;
+  }
+  MinHeap<Key>& focal = [&]() -> MinHeap<Key>& {
+    if constexpr (std::is_same_v<Key, Key2>) {
+      return sc.focal2;
+    } else {
+      return sc.focal3;
+    }
+  }();
+  focal.clear();
+  focal.push(Key::make(c0, h0, gtop, 0));
+  std::vector<std::vector<uint32_t>>& buckets = sc.buckets;
+  for (auto& b : buckets) b.clear();
+  std::vector<int64_t>& cnt = sc.cnt;
+  cnt.assign(static_cast<std::size_t>(h0) + 64, 0);
   auto cnt_at = [&](int64_t f) -> int64_t& {
     if (static_cast<std::size_t>(f) >= cnt.size()) cnt.resize(static_cast<std::size_t>(f) + 64, 0);
     return cnt[f];
@@ -161,19 +322,18 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
   int64_t expanded = 0;
   bool greedy = false;
   int64_t goal_node = -1;
-  const std::greater<Key> later;
   auto key_of = [&](uint32_t j) -> Key {
     const Node& n = nodes[j];
-    if (greedy) return {n.f, gtop - n.g, std::min(n.fc, gtop), j};
-    return {n.fc, n.f, gtop - n.g, j};
+    if (greedy) return Key::make(n.f, gtop - n.g, std::min(n.fc, gtop), j);
+    return Key::make(n.fc, n.f, gtop - n.g, j);
   };
   auto done = [&](int code) -> py::tuple {
     if (code != 0) return py::make_tuple(code, py::none(), fmin, expanded);
-    std::size_t len = 0;
-    for (int64_t i = goal_node; i >= 0; i = nodes[i].parent) ++len;
-    py::tuple cells(len);
-    for (int64_t i = goal_node; i >= 0; i = nodes[i].parent) {
-      cells[--len] = py::int_(nodes[i].cell);
+    std::vector<int32_t> path;  // read out before Python may run (and start a search)
+    for (int64_t i = goal_node; i >= 0; i = nodes[i].parent) path.push_back(nodes[i].cell);
+    py::tuple cells(path.size());
+    for (std::size_t k = 0; k < path.size(); ++k) {
+      cells[k] = py::int_(path[path.size() - 1 - k]);
     }
     return py::make_tuple(code, cells, fmin, expanded);
   };
@@ -186,21 +346,19 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
       if (nb > bound) {
         for (int64_t f = bound + 1; f <= nb; ++f) {
           if (static_cast<std::size_t>(f) >= buckets.size()) break;
-          std::vector<uint32_t> waiting;
+          std::vector<uint32_t>& waiting = sc.waiting;
+          waiting.clear();
           waiting.swap(buckets[f]);
           for (uint32_t j : waiting) {
             if (status[j]) continue;
-            focal.push_back(key_of(j));
-            std::push_heap(focal.begin(), focal.end(), later);
+            focal.push(key_of(j));
           }
         }
         bound = nb;
       }
     }
     if (focal.empty()) return done(1);
-    std::pop_heap(focal.begin(), focal.end(), later);
-    const uint32_t i = focal.back().idx;
-    focal.pop_back();
+    const uint32_t i = focal.pop().index();
     if (status[i]) continue;
     const Node node = nodes[i];
     if (node.cell == goal && node.t >= hold) {
@@ -213,19 +371,19 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
     }
     status[i] = 1;
     --live;
-    --cnt_at(node.f);
+    --cnt[node.f];
     ++expanded;
-    if (!(expanded & 1023) && has_deadline && clock().cast<double>() > deadline) return done(2);
+    if (!(expanded & 1023) && has_deadline && A.clock().cast<double>() > deadline) return done(2);
     if (expanded == budget) {
       // past the budget, deepest-first among minimal f (see plan_path)
       greedy = true;
-      std::vector<Key> rekeyed;
-      rekeyed.reserve(focal.size());
-      for (const Key& k : focal) {
-        if (!status[k.idx]) rekeyed.push_back(key_of(k.idx));
+      std::vector<Key>& items = focal.items();
+      std::size_t kept = 0;
+      for (const Key& k : items) {
+        if (!status[k.index()]) items[kept++] = key_of(k.index());
       }
-      focal.swap(rekeyed);
-      std::make_heap(focal.begin(), focal.end(), later);
+      items.resize(kept);
+      focal.heapify();
     }
     const int64_t ng = node.g + 1;
     if (ng > gmax) continue;
@@ -235,12 +393,17 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
     const bool use_cat = cat != nullptr && nt <= catmax;
     const int64_t cell = node.cell;
     const uint8_t* row = dense != nullptr && check ? dense->row(nt) : nullptr;
-    for (int m = offsets[cell]; m < offsets[cell + 1]; ++m) {
+    const int64_t hfloor = L - ng;  // h below it counts as it
+    uint64_t* frow = nullptr;
+    if constexpr (kFlat) frow = flat + (nt - t0) * N;
+    const int m0 = offsets[cell];
+    const int m1 = offsets[cell + 1];
+    for (int m = m0; m < m1; ++m) {
       const int64_t nc = succ[m];
       if (nc == cell && collapsed) continue;
       if (row != nullptr) {  // the same two checks, on the table's dense bytes
         if (row[nc] & Reservations::kHeld) continue;
-        if (nc != cell && (row[cell] >> (m - offsets[cell])) & 1) continue;
+        if (nc != cell && (row[cell] >> (m - m0)) & 1) continue;
       } else if (check) {
         if (vset.contains(nt * N + nc)) continue;
         if (nc != cell && eset.contains((nt * N + cell) * N + nc)) continue;
@@ -251,7 +414,7 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
       }
       int64_t hv = h[nc];
       if (hv < 0) continue;
-      if (L - ng > hv) hv = L - ng;
+      if (hfloor > hv) hv = hfloor;
       const int64_t nf = ng + hv;
       if (nf > gmax) continue;
       int64_t nconf = node.conf;
@@ -263,16 +426,22 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
         const int64_t rr = cat->rest.get(nc, 0);  // T + 1, 0: none
         if (rr != 0 && nt > rr - 1) nconf += 1;
       }
+      int64_t j = -1;
       const int64_t sk = nt * N + nc;
-      const int64_t* jj = best.find(sk);
-      if (jj != nullptr) {
-        const int64_t j = *jj;
+      if constexpr (kFlat) {
+        const uint64_t e = frow[nc];
+        if ((e & ~uint64_t{0xFFFFFFFF}) == tag) j = static_cast<uint32_t>(e);
+      } else {
+        const int64_t* jj = best.find(sk);
+        if (jj != nullptr) j = *jj;
+      }
+      if (j >= 0) {
         const Node& old = nodes[j];
         if (old.g < ng || (old.g == ng && old.conf <= nconf)) continue;
         if (!status[j]) {
           status[j] = 2;
           --live;
-          --cnt_at(old.f);
+          --cnt[old.f];
         }
       }
       const auto idx = static_cast<uint32_t>(nodes.size());
@@ -281,12 +450,15 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
       nodes.push_back({static_cast<int32_t>(nc), static_cast<int32_t>(nt),
                        static_cast<int32_t>(ng), static_cast<int32_t>(i), nconf, nf, fc});
       status.push_back(0);
-      best[sk] = idx;
+      if constexpr (kFlat) {
+        frow[nc] = tag | idx;
+      } else {
+        best[sk] = idx;
+      }
       ++cnt_at(nf);
       ++live;
       if (nf <= bound) {
-        focal.push_back(key_of(idx));
-        std::push_heap(focal.begin(), focal.end(), later);
+        focal.push(key_of(idx));
       } else {
         if (static_cast<std::size_t>(nf) >= buckets.size()) buckets.resize(nf + 64);
         buckets[nf].push_back(idx);
@@ -294,6 +466,30 @@ py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, i
     }
   }
   return done(0);
+}
+
+}  // namespace
+
+// Returns (code, path, f_min, expanded): code 0 found, 1 no path, 2 deadline passed.
+py::tuple search(const SearchEnv& env, int agent, int goal, int s, int64_t t0, int64_t gmax,
+                 int64_t hold, int64_t S, int64_t L, int64_t h0, int64_t cmax,
+                 const py::object& vertex, const py::object& edge, const py::object& rest,
+                 const CountTable* cat, int64_t catmax, bool rest_conflicts, bool stay, double w,
+                 int64_t flex, bool has_t_end, int64_t t_end, bool has_deadline, double deadline,
+                 int64_t budget, const py::object& clock) {
+  const Args args{env,    agent,  goal,     s,     t0,   gmax,           hold,
+                  S,      L,      h0,       cmax,  vertex, edge,         rest,
+                  cat,    catmax, rest_conflicts, stay, w,    flex,      has_t_end,
+                  t_end,  has_deadline, deadline, budget, clock};
+  const ScratchLease lease;
+  std::unique_ptr<Scratch> own;
+  if (!lease.owner) own = std::make_unique<Scratch>();
+  Scratch& sc = lease.owner ? shared_scratch : *own;
+  const int64_t gtop = (int64_t{1} << bit_length(std::max<int64_t>(gmax + 2, 2))) - 1;
+  const bool packed = gtop < (int64_t{1} << 16) && h0 >= 0 && h0 <= gtop;
+  const bool flat = S + 2 - t0 > 0 && (S + 2 - t0) * static_cast<int64_t>(env.cells_) <= kFlatMax;
+  if (packed) return flat ? run<Key2, true>(args, sc) : run<Key2, false>(args, sc);
+  return flat ? run<Key3, true>(args, sc) : run<Key3, false>(args, sc);
 }
 
 }  // namespace mapfcore
