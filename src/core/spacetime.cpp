@@ -125,39 +125,28 @@ class MinHeap {
     const K top = a[0];
     const K last = v_.back();
     v_.pop_back();
-    const std::size_t n = v_.size();
-    if (n == 0) return top;
-    std::size_t i = 0;
-    while (true) {
-      std::size_t c = 2 * i + 1;
-      if (c >= n) break;
-      if (c + 1 < n && a[c] > a[c + 1]) ++c;
-      if (!(last > a[c])) break;
-      a[i] = a[c];
-      i = c;
-    }
-    a[i] = last;
+    if (!v_.empty()) sift_down(a, 0, last, v_.size());
     return top;
   }
   void heapify() {
     const std::size_t n = v_.size();
-    for (std::size_t s = n / 2; s-- > 0;) {
-      K* a = v_.data();
-      const K x = a[s];
-      std::size_t i = s;
-      while (true) {
-        std::size_t c = 2 * i + 1;
-        if (c >= n) break;
-        if (c + 1 < n && a[c] > a[c + 1]) ++c;
-        if (!(x > a[c])) break;
-        a[i] = a[c];
-        i = c;
-      }
-      a[i] = x;
-    }
+    for (std::size_t s = n / 2; s-- > 0;) sift_down(v_.data(), s, v_[s], n);
   }
 
  private:
+  // x into the hole at i of the heap a[0, n)
+  static void sift_down(K* a, std::size_t i, const K x, std::size_t n) {
+    while (true) {
+      std::size_t c = 2 * i + 1;
+      if (c >= n) break;
+      if (c + 1 < n && a[c] > a[c + 1]) ++c;
+      if (!(x > a[c])) break;
+      a[i] = a[c];
+      i = c;
+    }
+    a[i] = x;
+  }
+
   std::vector<K> v_;
 };
 
