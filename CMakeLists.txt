@@ -23,7 +23,7 @@ find_package(pybind11 CONFIG REQUIRED)
 
 pybind11_add_module(_core MODULE src/core/spacetime.cpp src/core/mdd.cpp src/core/conflicts.cpp
                     src/core/pibt.cpp src/core/cover.cpp src/core/classify.cpp
-                    src/core/distances.cpp)
+                    src/core/distances.cpp src/core/lacam.cpp)
 # The focal bound floor(w * f + eps) must round exactly as Python's floats do.
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(_core PRIVATE -ffp-contract=off)

@@ -24,6 +24,12 @@ __all__ = ["ConstrainedPIBT", "LaCAM"]
 Config = tuple[int, ...]
 """One cell id per agent."""
 
+_Found = tuple[np.ndarray | None, np.ndarray | None, float | None, int, int, bool, int]
+"""A search's outcome: the final plan's configurations (T, agents) and the first's (None
+if none was found), the ``time.perf_counter()`` reading when the first was found, the
+configurations explored, the constraint nodes built, whether the search was exhausted
+(its stack emptied) and the final plan's loss (0 if none)."""
+
 
 class ConstrainedPIBT(PIBTCore):
     """PIBT as LaCAM's configuration generator: one step from a configuration, with some
@@ -134,6 +140,10 @@ class LaCAM(Planner):
     agents' static distances. ``at_goal = "disappear"`` is not supported (refused).
     The plan is not cut at ``max_steps``: a longer one makes the run fail, not invalid.
 
+    The search loop runs in the compiled core when it is built (``lacam_search``,
+    ``src/core/lacam.cpp``, calling this run's numpy Generator for the same draws in the
+    same order); :meth:`_search` is its Python reference (:mod:`baselines.native`).
+
     Parameters
     ----------
     seed : int, default 0
@@ -194,35 +204,59 @@ class LaCAM(Planner):
             raise NoSolution("lacam: two agents share the goal cell (stay mode)")
         if (at_start > grid.size).any():
             raise NoSolution("lacam: an agent's goal is not reachable from its start")
+        pri0 = core.priority.copy()
+        if core._compiled is not None:
+            found: _Found = core._compiled.lacam_search(
+                core._graph, core._dist, goals, start, pri0, core._rng, self.star, self.swap,
+                time.perf_counter, deadline,
+            )  # fmt: skip
+            core._count_compiled()
+        else:
+            found = self._search(core, start, pri0, deadline)
+        best, first, first_at, high_nodes, low_nodes, empty, final_loss = found
+        exhausted = empty or (not self.star and best is not None)
+        self._stats.update(
+            high_nodes=high_nodes, low_nodes=low_nodes, **core.stats(), optimal=int(empty)
+        )
+        if best is None:
+            if exhausted:
+                raise NoSolution("lacam: search exhausted, no joint plan reaches every goal")
+            raise TimeoutError("lacam: deadline passed before a plan was found")
+        assert first is not None and first_at is not None
+        self._stats.update(
+            first_solution_s=first_at - began,
+            first_cost=_soc(first),
+            final_cost=_soc(best),
+            final_loss=final_loss,
+        )
+        return trimmed_paths(best, grid.width)
+
+    def _search(
+        self, core: ConstrainedPIBT, start: Config, pri0: np.ndarray, deadline: float | None
+    ) -> _Found:
+        """The search loop, the Python reference of the compiled ``lacam_search``
+        (``src/core/lacam.cpp``): see :data:`_Found`."""
+        n = len(start)
+        goals: Config = tuple(core.goals)
         rng, nbrs = core._rng, core._nbrs
-        compiled = core._compiled  # the compiled core if the run uses it
-        dist = core._dist.tolist() if compiled is None else []  # the reference's h
+        dist = core._dist.tolist()
 
         def loss(a: Config, b: Config) -> int:
-            if compiled is not None:
-                found: int = compiled.config_loss(a, b, goals)
-                return found
             return sum(not (a[i] == goals[i] == b[i]) for i in range(n))
 
         def child(node: _High, c: Config) -> tuple[int, int, np.ndarray, np.ndarray]:
             """The edge's loss, ``h``, the priorities and the order of ``c`` after ``node``."""
-            if compiled is not None:
-                found: tuple[int, int, np.ndarray, np.ndarray] = compiled.lacam_child(
-                    core._dist, goals, node.config, node.priority, c
-                )
-                return found
             pri = [
                 p - math.floor(p) if c[i] == goals[i] else p + 1.0
                 for i, p in enumerate(node.priority.tolist())
             ]
             return loss(node.config, c), _h(dist, c), np.array(pri), _order(pri)
 
-        pri0 = core.priority.copy()
-        root = _High(start, None, 0, int(at_start.sum()), pri0, _order(pri0.tolist()))
+        root = _High(start, None, 0, _h(dist, start), pri0, _order(pri0.tolist()))
         explored: dict[Config, _High] = {start: root}
         stack = [root]
         best: _High | None = None
-        first: tuple[float, int] | None = None
+        first: tuple[np.ndarray, float] | None = None
         low_nodes = 0
         while stack:
             if deadline is not None and time.perf_counter() > deadline:
@@ -233,7 +267,7 @@ class LaCAM(Planner):
                 continue
             if best is None and node.config == goals:
                 best = node
-                first = (time.perf_counter() - began, _soc(node))
+                first = (_visits(node), time.perf_counter())
                 if not self.star:
                     break
                 continue
@@ -265,19 +299,10 @@ class LaCAM(Planner):
             explored[nxt] = kid
             if best is None or kid.g + kid.h < best.g:
                 stack.append(kid)
-        exhausted = not stack or (not self.star and best is not None)
-        self._stats.update(
-            high_nodes=len(explored), low_nodes=low_nodes, **core.stats(), optimal=int(not stack)
-        )
         if best is None:
-            if exhausted:
-                raise NoSolution("lacam: search exhausted, no joint plan reaches every goal")
-            raise TimeoutError("lacam: deadline passed before a plan was found")
+            return None, None, None, len(explored), low_nodes, not stack, 0
         assert first is not None
-        self._stats.update(
-            first_solution_s=first[0], first_cost=first[1], final_cost=_soc(best), final_loss=best.g
-        )
-        return trimmed_paths(_visits(best), grid.width)
+        return _visits(best), *first, len(explored), low_nodes, not stack, best.g
 
     def stats(self) -> dict[str, float | int]:
         """``first_solution_s``, ``first_cost`` and ``final_cost`` (sums of costs),
@@ -325,6 +350,6 @@ def _visits(node: _High) -> np.ndarray:
     return np.array(out[::-1], dtype=np.int64)
 
 
-def _soc(node: _High) -> int:
-    """The sum of costs (last arrivals) of the plan through ``node``."""
-    return int((path_ends(_visits(node)) - 1).sum())
+def _soc(visits: np.ndarray) -> int:
+    """The sum of costs (last arrivals) of the plan visiting ``visits`` (T, agents)."""
+    return int((path_ends(visits) - 1).sum())

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from baselines.lacam import ConstrainedPIBT
+from baselines.lacam import ConstrainedPIBT, LaCAM
 from baselines.pibt import ROLLOUT_CHUNK, PIBTCore, PIBTPlanner
 from mapfbench.grid import Grid
 from mapfbench.problem import AtGoal, Problem
@@ -157,6 +157,58 @@ def test_pibt_and_lacam_plan_the_same_on_both_cores(compiled, name):
         assert fast == slow, f"{name}, case {case}"
         solved += isinstance(slow[0], list)
     assert solved > 10
+
+
+def _stay_problem(rng: np.random.Generator, side: int, fill: float) -> Problem:
+    """A random square grid with ``fill`` of its free cells held by agents (stay mode)."""
+    blocked = rng.random((side, side)) < 0.15
+    free = np.argwhere(~blocked)
+    n = max(2, int(fill * len(free)))
+    starts = free[rng.choice(len(free), size=n, replace=False)]
+    goals = free[rng.choice(len(free), size=n, replace=False)]
+    return Problem(Grid(blocked), starts, goals, 20 * side, at_goal="stay", seed=0)
+
+
+@pytest.mark.parametrize("star", [False, True])
+@needs_core
+def test_the_compiled_lacam_search_equals_the_python_loop(compiled, star):
+    """The compiled search (src/core/lacam.cpp) and LaCAM.plan's Python loop on crowded
+    instances, larger ones for plain LaCAM and LaCAM* searched to exhaustion: the same
+    plans and stats (clock readings aside), solved or proved unsolvable."""
+    rng = np.random.default_rng(20261225)
+    seen = {"solved": 0, "no solution": 0, "improved": 0, "stopped": 0, "deep": 0}
+    for case in range(30):
+        if star:
+            problem = _stay_problem(rng, int(rng.integers(2, 5)), float(rng.uniform(0.3, 0.8)))
+        else:
+            problem = _stay_problem(rng, int(rng.integers(5, 15)), float(rng.uniform(0.2, 0.7)))
+
+        def run() -> tuple[object, dict[str, Any]]:
+            solver = LaCAM(seed=case, star=star, swap=case % 3 != 0)  # noqa: B023
+            try:
+                paths: object = solver.plan(problem, time.perf_counter() + 5.0)  # noqa: B023
+            except NoSolution:
+                paths = "no solution"
+            except TimeoutError:
+                paths = "timeout"
+            stats = {k: v for k, v in solver.stats().items() if k not in TIMES}
+            return paths, stats
+
+        fast, slow = on_both_cores(run)
+        if "timeout" in (fast[0], slow[0]) or (
+            star and 0 in (fast[1]["optimal"], slow[1]["optimal"])
+        ):
+            seen["stopped"] += 1
+            continue  # stopped by the clock: the plan depends on the machine's speed
+        assert fast == slow, f"case {case}"
+        if isinstance(slow[0], list):
+            seen["solved"] += 1
+            seen["improved"] += slow[1]["final_cost"] < slow[1]["first_cost"]
+        else:
+            seen["no solution"] += 1
+        seen["deep"] += slow[1]["high_nodes"] > 200
+    assert seen["solved"] > 15 and seen["deep"] > 0 and seen["stopped"] < 15, seen
+    assert seen["improved"] > 0 if star else seen["no solution"] > 0, seen
 
 
 @pytest.mark.parametrize("swap", [False, True])

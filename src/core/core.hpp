@@ -97,5 +97,6 @@ void bind_pibt(py::module_& m);
 void bind_cover(py::module_& m);
 void bind_classify(py::module_& m);
 void bind_distances(py::module_& m);
+void bind_lacam(py::module_& m);
 
 }  // namespace mapfcore

@@ -295,7 +295,7 @@ PYBIND11_MODULE(_core, m) {
   using namespace mapfcore;
   m.doc() =
       "The compiled search core of the baselines (space-time A*, MDDs, conflict tables, "
-      "PIBT, vertex covers).";
+      "PIBT, LaCAM, vertex covers).";
   py::class_<SearchEnv>(m, "SearchEnv")
       .def(py::init<const std::vector<std::vector<int>>&, int, int>(), py::arg("moves"),
            py::arg("cells"), py::arg("agents"))
@@ -320,4 +320,5 @@ PYBIND11_MODULE(_core, m) {
   bind_cover(m);
   bind_classify(m);
   bind_distances(m);
+  bind_lacam(m);
 }
