@@ -98,5 +98,6 @@ void bind_cover(py::module_& m);
 void bind_classify(py::module_& m);
 void bind_distances(py::module_& m);
 void bind_reservations(py::module_& m);
+void bind_lacam(py::module_& m);
 
 }  // namespace mapfcore
