@@ -9,6 +9,9 @@ class SearchEnv:
     """One problem's successors and the distance maps of the agents planned so far."""
 
     def __init__(self, moves: Sequence[Sequence[int]], cells: int, agents: int) -> None: ...
+    @staticmethod
+    def from_table(table: npt.NDArray[np.int64], agents: int) -> SearchEnv:
+        """The successors from ``Grid.neighbor_table`` (the same as ``Env.moves``)."""
     def has_h(self, agent: int) -> bool: ...
     def set_h(self, agent: int, h: npt.NDArray[np.integer] | Sequence[int]) -> None: ...
 
@@ -130,6 +133,9 @@ class PIBTGraph:
     swaps: int
     steps: int
     def __init__(self, nbrs: Sequence[Sequence[int]]) -> None: ...
+    @staticmethod
+    def from_table(table: npt.NDArray[np.int64]) -> PIBTGraph:
+        """The neighbour lists from ``Grid.neighbor_table`` (as ``Grid.neighbor_lists``)."""
 
 def pibt_step(
     graph: PIBTGraph,
@@ -180,19 +186,29 @@ def pibt_generate(
     """``ConstrainedPIBT.generate``; ``graph.steps`` counts the calls whose constraints
     did not collide."""
 
-def config_loss(a: Sequence[int], b: Sequence[int], goals: Sequence[int]) -> int:
-    """LaCAM's edge cost: the agents not on their goals in both ``a`` and ``b``."""
-
-def lacam_child(
+def lacam_search(
+    graph: PIBTGraph,
     dist: npt.NDArray[np.int64],
     goals: Sequence[int],
-    parent: Sequence[int],
-    priority: Sequence[float],
-    config: Sequence[int],
-    /,
-) -> tuple[int, int, list[float], list[int]]:
-    """The edge's loss, ``h``, the priorities and the order of ``config`` reached from
-    ``parent`` with ``priority`` (``LaCAM.plan``)."""
+    start: Sequence[int],
+    priority: npt.NDArray[np.float64],
+    rng: np.random.Generator,
+    star: bool,
+    swap: bool,
+    clock: Callable[[], float],
+    deadline: float | None,
+) -> tuple[
+    npt.NDArray[np.int64] | None,
+    npt.NDArray[np.int64] | None,
+    float | None,
+    int,
+    int,
+    bool,
+    int,
+]:
+    """``LaCAM._search``: the final plan's and the first's configurations (T, agents), the
+    clock when the first was found, the configurations explored, the constraint nodes,
+    whether the stack emptied and the final loss."""
 
 def min_vertex_cover(edges: Sequence[tuple[int, int]], exact_limit: int, /) -> int:
     """``baselines.mdd.min_vertex_cover`` (components of at most 64 agents solved exactly)."""

@@ -38,7 +38,8 @@ class Env:
     cells : int
         Number of grid cells ``N`` (free or not).
     moves : list of list of int
-        Successors of each cell: its free neighbours, then the cell itself (wait).
+        Successors of each cell: its free neighbours, then the cell itself (wait); made
+        on first use (the compiled core reads ``Grid.neighbor_table``).
     dist : numpy.ndarray of int64, shape (n, cells)
         ``dist[i, cell]``: true distance from ``cell`` to agent ``i``'s goal, -1 if none.
     h : list of list of int
@@ -58,8 +59,12 @@ class Env:
         w = self.width
         self.starts = [int(r) * w + int(c) for r, c in problem.starts.tolist()]
         self.goals = [int(r) * w + int(c) for r, c in problem.goals.tolist()]
-        self.moves = [[*nb, c] for c, nb in enumerate(grid.neighbor_lists)]
         self.dist = distance_maps(grid, problem.goals)
+
+    @cached_property
+    def moves(self) -> list[list[int]]:
+        """Each cell's free neighbours, then the cell (the Python searches walk them)."""
+        return [[*nb, c] for c, nb in enumerate(self.problem.grid.neighbor_lists)]
 
     @cached_property
     def h(self) -> list[list[int]]:
@@ -78,8 +83,13 @@ def path_cost(path: Sequence[int]) -> int:
 
 def to_positions(env: Env, paths: Sequence[Sequence[int]]) -> list[list[Position]]:
     """Cell-id paths as lists of ``(row, col)``."""
-    w = env.width
-    return [[divmod(c, w) for c in p] for p in paths]
+    if not paths:
+        return []
+    cells = np.fromiter(itertools.chain.from_iterable(paths), dtype=np.int64)
+    rows, cols = np.divmod(cells, env.width)
+    pairs = list(zip(rows.tolist(), cols.tolist(), strict=True))
+    ends = np.cumsum([len(p) for p in paths]).tolist()
+    return [pairs[a:b] for a, b in zip([0, *ends[:-1]], ends, strict=True)]
 
 
 def path_ends(visits: np.ndarray) -> np.ndarray:

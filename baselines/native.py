@@ -111,7 +111,7 @@ def search_env(compiled: ModuleType, env: Any, agent: int) -> Any:
     distance maps), with ``agent``'s distance map in it."""
     mirror = _SEARCH_ENVS.get(env)
     if mirror is None:
-        mirror = compiled.SearchEnv(env.moves, env.cells, env.n)
+        mirror = compiled.SearchEnv.from_table(env.problem.grid.neighbor_table, env.n)
         _SEARCH_ENVS[env] = mirror
     if not mirror.has_h(agent):
         mirror.set_h(agent, env.dist[agent])

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from functools import cached_property
 from types import ModuleType
 from typing import Any, ClassVar
 
@@ -55,7 +56,6 @@ class PIBTCore:
         grid = problem.grid
         n = problem.num_agents
         self._grid = grid
-        self._nbrs = grid.neighbor_lists
         self.goals = (problem.goals[:, 0] * grid.width + problem.goals[:, 1]).tolist()
         self.swap = swap
         self._dist = self._distances(problem.goals)
@@ -67,15 +67,23 @@ class PIBTCore:
         self.steps = 0
         # the compiled step (src/core/pibt.cpp) when the core is built; Python the reference
         compiled = native.core()
-        self._graph: Any = compiled.PIBTGraph(self._nbrs) if compiled is not None else None
+        self._graph: Any = None
+        if compiled is not None:
+            self._graph = compiled.PIBTGraph.from_table(grid.neighbor_table)
         self._compiled: ModuleType | None = compiled
+
+    @cached_property
+    def _nbrs(self) -> list[list[int]]:
+        """Each cell's free neighbours (the Python steps walk them)."""
+        return self._grid.neighbor_lists
 
     def _distances(self, goals: np.ndarray) -> np.ndarray:
         """Distance maps ``(len(goals), cells)``; a cell that cannot reach the goal ranks
         after every cell that can."""
         grid = self._grid
         dist = distance_maps(grid, goals)  # there may be none
-        return np.where(dist < 0, grid.size + 1, dist)
+        np.putmask(dist, dist < 0, grid.size + 1)
+        return dist
 
     def set_goals(self, agents: np.ndarray, goals: np.ndarray) -> None:
         """New goals ``(row, col)`` for ``agents`` (lifelong runs); priorities are kept."""

@@ -140,8 +140,6 @@ def plan_path(
         satisfies ``cons`` (within the horizon). None if no such path exists.
     """
     N = env.cells
-    moves = env.moves
-    h = env.h[agent]
     goal = env.goals[agent]
     stay = env.stay
     s = env.starts[agent] if start is None else start
@@ -155,7 +153,8 @@ def plan_path(
     filled = catmax >= 0  # the table holds a path
     if counters is not None:
         counters.ll_searches += 1
-    if h[s] < 0 or (t0 * N + s) in vset:
+    h_s = int(env.dist[agent, s])
+    if h_s < 0 or (t0 * N + s) in vset:
         return None
     # After S nothing changes with time: states (cell, t > S) collapse onto (cell, S + 1).
     S = max(cmax, catmax, cons.rest_max, t0, hold)
@@ -163,7 +162,7 @@ def plan_path(
         S = max(S, t_end)
     L = max(hold - t0, lower)
 
-    h0 = max(h[s], L)
+    h0 = max(h_s, L)
     if h0 > gmax:
         return None
     budget = FOCAL_BUDGET if w > 1.0 or flex > 0 else -1
@@ -182,6 +181,8 @@ def plan_path(
             raise TimeoutError("space-time search passed the deadline")
         return None if code else (path, fmin)
 
+    moves = env.moves
+    h = env.h[agent]
     V: dict[int, int] | None = None
     E: dict[int, int] | None = None
     R: dict[int, tuple[int, int]] | None = None

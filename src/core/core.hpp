@@ -29,6 +29,23 @@ class SearchEnv {
     }
   }
 
+  // The same successors from Grid.neighbor_table: table[c * 4 + a] is the cell that move a
+  // reaches from c, or -1 (Env.moves lists those in action order, then c itself).
+  SearchEnv(const int64_t* table, int cells, int agents)
+      : cells_(cells), h_(static_cast<std::size_t>(agents)) {
+    offsets_.reserve(static_cast<std::size_t>(cells) + 1);
+    succ_.reserve(static_cast<std::size_t>(cells) * 5);
+    offsets_.push_back(0);
+    for (int c = 0; c < cells; ++c) {
+      for (int a = 0; a < 4; ++a) {
+        const int64_t n = table[static_cast<std::size_t>(c) * 4 + a];
+        if (n >= 0) succ_.push_back(static_cast<int>(n));
+      }
+      succ_.push_back(c);
+      offsets_.push_back(static_cast<int>(succ_.size()));
+    }
+  }
+
   bool has_h(int agent) const { return !h_.at(static_cast<std::size_t>(agent)).empty(); }
   void set_h(int agent, std::vector<int32_t> h) {
     h_.at(static_cast<std::size_t>(agent)) = std::move(h);

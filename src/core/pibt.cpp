@@ -221,6 +221,15 @@ namespace {
 void bind_pibt(py::module_& m) {
   py::class_<PIBTGraph>(m, "PIBTGraph")
       .def(py::init<const std::vector<std::vector<int32_t>>&>(), py::arg("nbrs"))
+      .def_static(
+          "from_table",
+          [](const py::array_t<int64_t, py::array::c_style | py::array::forcecast>& table) {
+            if (table.ndim() != 2 || table.shape(1) != 4) {
+              throw std::invalid_argument("PIBTGraph.from_table: a (cells, 4) table expected");
+            }
+            return PIBTGraph(table.data(), static_cast<std::size_t>(table.shape(0)));
+          },
+          py::arg("table"))
       .def_readwrite("inherits", &PIBTGraph::inherits)
       .def_readwrite("backtracks", &PIBTGraph::backtracks)
       .def_readwrite("swaps", &PIBTGraph::swaps)

@@ -5,6 +5,7 @@
 #include <pybind11/pybind11.h>
 
 #include <algorithm>
+#include <cstddef>
 #include <cstdint>
 #include <numeric>
 #include <utility>
@@ -23,6 +24,22 @@ class PIBTGraph {
     offsets_.push_back(0);
     for (const auto& m : nbrs) {
       succ_.insert(succ_.end(), m.begin(), m.end());
+      offsets_.push_back(static_cast<int32_t>(succ_.size()));
+    }
+  }
+
+  // The same graph from Grid.neighbor_table: table[c * 4 + a] is the cell move a reaches
+  // from c, or -1 (Grid.neighbor_lists keeps the others in action order).
+  PIBTGraph(const int64_t* table, std::size_t cells)
+      : occ_now_(cells, -1), occ_next_(cells, -1), blocked_(cells, 0) {
+    offsets_.reserve(cells + 1);
+    succ_.reserve(cells * 4);
+    offsets_.push_back(0);
+    for (std::size_t c = 0; c < cells; ++c) {
+      for (std::size_t a = 0; a < 4; ++a) {
+        const int64_t n = table[c * 4 + a];
+        if (n >= 0) succ_.push_back(static_cast<int32_t>(n));
+      }
       offsets_.push_back(static_cast<int32_t>(succ_.size()));
     }
   }

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <stdexcept>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -491,6 +492,16 @@ PYBIND11_MODULE(_core, m) {
   py::class_<SearchEnv>(m, "SearchEnv")
       .def(py::init<const std::vector<std::vector<int>>&, int, int>(), py::arg("moves"),
            py::arg("cells"), py::arg("agents"))
+      .def_static(
+          "from_table",
+          [](const py::array_t<int64_t, py::array::c_style | py::array::forcecast>& table,
+             int agents) {
+            if (table.ndim() != 2 || table.shape(1) != 4) {
+              throw std::invalid_argument("SearchEnv.from_table: a (cells, 4) table expected");
+            }
+            return SearchEnv(table.data(), static_cast<int>(table.shape(0)), agents);
+          },
+          py::arg("table"), py::arg("agents"))
       .def("has_h", &SearchEnv::has_h, py::arg("agent"))
       .def(
           "set_h",
