@@ -17,7 +17,9 @@ in the simulator) and whether they are equal. ``ecbs:w=W`` is compared with EECB
 (``python s / ours s``); with ``--solvers hca pibt lacam:star=false`` (no reference for
 them) it measures the compiled core on the other planners (``pibt`` runs as
 ``PIBTPlanner``; LaCAM* itself searches on until the limit, so time its first plan,
-``star=false``). ``--quick`` (CI): one tiny instance, ours only, a few seconds.
+``star=false``). ``--repeat N`` runs each N times and reports the least CPU time (the
+first run in a process also pays its one-time costs). ``--quick`` (CI): one tiny instance,
+ours only, a few seconds.
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -158,6 +162,20 @@ def run_reference(command: list[str], inst: Instance, limit: float) -> Outcome:
     return Outcome(cpu, cost)
 
 
+def best_of(repeat: int, run: Callable[[], Outcome]) -> Outcome:
+    """``run`` up to ``repeat`` times, with the least CPU time (as ``timeit`` reports):
+    the first run also pays one-time costs of the process. A run without a time ends it."""
+    best = run()
+    for _ in range(repeat - 1):
+        if best.cpu_s is None:
+            break
+        again = run()
+        if again.cpu_s is None or again.cost != best.cost:
+            return again  # a run that differs from the first is reported, not hidden
+        best = min(best, again, key=lambda o: o.cpu_s or 0.0)
+    return best
+
+
 def _seconds(o: Outcome | None) -> str:
     if o is None:
         return "-"
@@ -196,8 +214,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--solvers", nargs="+", default=list(SOLVERS), help="ours (%(default)s)")
     ap.add_argument("--time-limit", type=float, default=60.0, help="seconds per run (60)")
     ap.add_argument("--python-too", action="store_true", help="also ours on the Python core")
+    ap.add_argument(
+        "--repeat", type=int, default=1, metavar="N",
+        help="runs of each, the least CPU time reported (1)",
+    )  # fmt: skip
     ap.add_argument("--quick", action="store_true", help="one tiny instance, ours only (CI)")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat {args.repeat}: at least 1")
     binaries = {k: getattr(args, k) for k in ("eecbs", "cbsh2rtc") if getattr(args, k)}
     if args.quick:
         args.instances, args.solvers, binaries = ["empty-16-16:6"], ["ecbs:w=1.2", "cbs"], {}
@@ -218,15 +242,17 @@ def main(argv: list[str] | None = None) -> int:
         map_name, _, k = item.rpartition(":")
         inst = instance(map_name, int(k), args.scen)
         for spec in args.solvers:
-            ours = run_ours(spec, inst, args.time_limit)
+            ours = best_of(args.repeat, partial(run_ours, spec, inst, args.time_limit))
             line = f"{inst.problem.name:<38} {spec:<12} {_seconds(ours):>8} "
             if args.python_too:
                 with native.python_reference():
-                    slow = run_ours(spec, inst, args.time_limit)
+                    slow = best_of(args.repeat, partial(run_ours, spec, inst, args.time_limit))
                 ok &= slow.cost == ours.cost or None in (slow.cost, ours.cost)
                 line += f"{_seconds(slow):>9} {_ratio(slow, ours):>7} "
             command = reference_command(spec, binaries)
-            ref = run_reference(command, inst, args.time_limit) if command else None
+            ref = None
+            if command:
+                ref = best_of(args.repeat, partial(run_reference, command, inst, args.time_limit))
             ok &= not ours.note.startswith("invalid")
             if spec == "cbs" and _equal(ours, ref) == "no":
                 ok = False
