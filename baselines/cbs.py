@@ -313,7 +313,6 @@ class _Search(Tree[_Node]):
         self.rectangles = Rectangles(run.env) if planner.rectangle else None
         # each rectangle's split and class per pair of constraint sets (the nodes below the
         # one that found it share them)
-        self._rect_kids: dict[tuple[Any, Constraints, Constraints], tuple[list[Child], int]] = {}
         self.pairs = (
             PairSolver(
                 run.env,
@@ -386,17 +385,7 @@ class _Search(Tree[_Node]):
         found = self.rectangles.find(node.paths, conflict)
         if found is None:
             return
-        a, b = found.horizontal, found.vertical
-        key = (found, node.cons[a], node.cons[b])
-        hit = self._rect_kids.get(key)
-        if hit is None:
-            kids = found.children(node.cons, self.env.cells)
-            cls = 0
-            for agent, changed in kids:
-                cost = len(node.paths[agent]) - 1
-                cls += mdd_levels(self.env, agent, changed[agent], cost) is None
-            hit = self._rect_kids[key] = (kids, cls)
-        kids, cls = hit
+        kids, cls = self.rectangles.split(found, node.paths, node.cons)
         if cls >= node.prio[conflict]:
             node.rects[conflict] = kids
             node.prio[conflict] = cls

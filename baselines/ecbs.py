@@ -8,7 +8,7 @@ import math
 from collections.abc import Callable
 
 from baselines.cbs import PairSolver
-from baselines.conflicts import TARGET, Conflict, pair_key
+from baselines.conflicts import TARGET, VERTEX, Conflict, pair_key
 from baselines.constraints import Constraints
 from baselines.corridor import Corridors
 from baselines.mdd import (
@@ -19,8 +19,9 @@ from baselines.mdd import (
     min_vertex_cover,
     min_weighted_vertex_cover,
 )
+from baselines.rectangle import Rectangles
 from baselines.spacetime import plan_path
-from baselines.treesearch import Root, Run, Tree, TreeSearch, kept_conflicts, split
+from baselines.treesearch import Child, Root, Run, Tree, TreeSearch, kept_conflicts, split
 from mapfbench.parameters import check_choice, check_flag, check_float
 
 __all__ = ["ECBS", "HEURISTICS"]
@@ -224,10 +225,20 @@ class ECBS(TreeSearch):
         plan survives in a child), so the bound holds. Off by default, so that existing
         results stay as they are: it changes 18 of the paper multi-robot suite's 300 ECBS
         plans (sums of costs -4 to +6). Counted in ``corridors``.
+    rectangle : bool, default False
+        Rectangle reasoning as in :class:`~baselines.cbs.CBS` (:mod:`baselines.rectangle`;
+        EECBS uses it too): a vertex conflict of two agents crossing an open box, both on
+        paths of their own ``f_min``, splits on the box's two barriers when that split is
+        of no lower class than the plain one (a child that cannot keep its ``f_min`` raises
+        its bound). Unlike :class:`~baselines.cbs.CBS`, cardinal conflicts take it too: the
+        barriers then also end the pair's later conflicts in the box. The split is sound
+        whatever the paths (its argument uses only distances from the starts), so the
+        bound holds. Off by default, so that existing results stay as they are. Counted in
+        ``rectangles``.
     """
 
     label = "ECBS"
-    extra_stats = ("lb", "corridors")
+    extra_stats = ("lb", "corridors", "rectangles")
 
     def __init__(
         self,
@@ -239,6 +250,7 @@ class ECBS(TreeSearch):
         heuristic: str = "wdg",
         flex: bool = True,
         corridor: bool = False,
+        rectangle: bool = False,
     ) -> None:
         self.w = check_float("w", w, at_least=1.0, meaning="the suboptimality bound")
         self.heuristic = check_choice(
@@ -246,6 +258,7 @@ class ECBS(TreeSearch):
         )
         self.flex = check_flag("flex", flex)
         self.corridor = check_flag("corridor", corridor)
+        self.rectangle = check_flag("rectangle", rectangle)
         self.explicit = check_flag("explicit", explicit)
         self.bypass = check_flag("bypass", bypass)
         self.prioritize = check_flag("prioritize", prioritize)
@@ -254,11 +267,14 @@ class ECBS(TreeSearch):
         return _Search(self, run, root)
 
     def stats(self) -> dict[str, float | int]:
-        """The tree search's counters, ``lb``, and ``corridors`` with ``corridor = true``
-        (without it the results keep the columns they had before the option)."""
+        """The tree search's counters, ``lb``, ``corridors`` with ``corridor = true`` and
+        ``rectangles`` with ``rectangle = true`` (without them the results keep the columns
+        they had before the options)."""
         out = super().stats()
         if not self.corridor:
             out.pop("corridors", None)
+        if not self.rectangle:
+            out.pop("rectangles", None)
         return out
 
 
@@ -274,6 +290,8 @@ class _Search(Tree[_Node]):
         self.opt_paths: dict[Constraints, tuple[int, ...]] = {}
         wdg = planner.heuristic == "wdg"
         self.corridors = Corridors(run.env) if planner.corridor else None
+        self.rectangles = Rectangles(run.env) if planner.rectangle else None
+        self.rect_split: dict[Conflict, list[Child]] = {}  # of the last chosen conflicts
         self.pairs = (
             PairSolver(run.env, run.counters, weighted=True, corridors=self.corridors)
             if wdg
@@ -451,6 +469,7 @@ class _Search(Tree[_Node]):
         if not self.planner.prioritize:
             return min(conflicts)
         paths, cons, fmins = view.paths, view.cons, view.fmins
+        self.rect_split = {}
         best = conflicts[0]
         best_key: tuple[int, Conflict] | None = None
         for c in conflicts:
@@ -462,6 +481,8 @@ class _Search(Tree[_Node]):
                 or len(paths[b]) - 1 == fmins[b]
             ):
                 p = classify(env, paths, cons, c)
+                if self.rectangles is not None and c[1] == VERTEX:
+                    p = self._rectangle(view, c, p)
             else:
                 p = 0
             key = (-p, c)
@@ -470,6 +491,26 @@ class _Search(Tree[_Node]):
                 if p == CARDINAL and c[0] == conflicts[0][0]:
                     break  # an earliest cardinal conflict cannot be beaten
         return best
+
+    def _rectangle(self, view: _View, conflict: Conflict, plain: int) -> int:
+        """The class of ``conflict`` with its rectangle split, recorded in ``rect_split``
+        where one applies to two paths of their own ``f_min`` and is of no lower class than
+        the plain split's ``plain``; else ``plain``."""
+        assert self.rectangles is not None
+        paths, fmins = view.paths, view.fmins
+        a, b = conflict[2], conflict[3]
+        if len(paths[a]) - 1 != fmins[a] or len(paths[b]) - 1 != fmins[b]:
+            return plain  # the class below needs the MDDs of shortest paths
+        if self.corridors is not None and conflict[4] in self.corridors.of:
+            return plain  # the corridor split's case
+        found = self.rectangles.find(paths, conflict)
+        if found is None:
+            return plain
+        kids, cls = self.rectangles.split(found, paths, view.cons)
+        if cls < plain:
+            return plain
+        self.rect_split[conflict] = kids
+        return cls
 
     def _expand(self, view: _View) -> list[_Node] | None:
         """Children of the viewed node, after bypasses; None if a bypass solved it."""
@@ -481,11 +522,13 @@ class _Search(Tree[_Node]):
             pair = (conflict[2], conflict[3])
             # target conflicts repeat on a pair by nature (target reasoning handles them)
             streak = node.streak + 1 if pair == node.pair and conflict[1] != TARGET else 1
-            children = None
-            if self.corridors is not None:
-                children = self.corridors.split(view.paths, view.cons, conflict)
+            children = self.rect_split.get(conflict)
             if children is not None:
-                self.stats["corridors"] += 1
+                self.stats["rectangles"] += 1
+            elif self.corridors is not None:
+                children = self.corridors.split(view.paths, view.cons, conflict)
+                if children is not None:
+                    self.stats["corridors"] += 1
             for agent, changed in children or split(self.env, view.cons, conflict):
                 other = pair[1] if agent == pair[0] else pair[0]
                 kid = self._child(view, agent, changed, other, streak >= FLEX_STREAK)

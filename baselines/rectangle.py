@@ -49,7 +49,7 @@ from __future__ import annotations
 
 from baselines.conflicts import VERTEX, Conflict
 from baselines.env import Env
-from baselines.mdd import PerAgent
+from baselines.mdd import PerAgent, mdd_levels
 from baselines.treesearch import Child
 
 __all__ = ["Rectangle", "Rectangles"]
@@ -124,6 +124,7 @@ class Rectangles:
         self.width = grid.width
         self._lower: dict[int, list[int]] = {}
         self._found: dict[tuple[Conflict, tuple[int, ...], tuple[int, ...]], Rectangle | None] = {}
+        self._splits: dict[tuple[Rectangle, object, object], tuple[list[Child], int]] = {}
 
     def lower(self, agent: int) -> list[int]:
         """``E``: each cell's distance from ``agent``'s start (``_FAR``: none). Cached."""
@@ -147,6 +148,22 @@ class Rectangles:
         found = self._find(pa, pb, conflict)
         self._found[key] = found
         return found
+
+    def split(self, found: Rectangle, paths: PerAgent, cons: PerAgent) -> tuple[list[Child], int]:
+        """The split of ``found`` (from :meth:`find` on ``paths``) under ``cons`` and its
+        class: how many of its two children cannot keep their agent's current path cost
+        (their MDDs at that cost are empty). Cached on the rectangle and the two agents'
+        constraints."""
+        a1, a2 = found.horizontal, found.vertical
+        key = (found, cons[a1], cons[a2])
+        hit = self._splits.get(key)
+        if hit is None:
+            kids = found.children(cons, self.env.cells)
+            cls = 0
+            for agent, changed in kids:
+                cls += mdd_levels(self.env, agent, changed[agent], len(paths[agent]) - 1) is None
+            hit = self._splits[key] = (kids, cls)
+        return hit
 
     def _find(
         self, pa: tuple[int, ...], pb: tuple[int, ...], conflict: Conflict

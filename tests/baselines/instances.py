@@ -10,7 +10,7 @@ import numpy as np
 from mapfbench.grid import Grid
 from mapfbench.problem import AtGoal, Problem
 
-__all__ = ["grid_of", "problem_of", "soon", "sum_of_costs"]
+__all__ = ["crossing_problem", "grid_of", "problem_of", "soon", "sum_of_costs"]
 
 
 def grid_of(rows: list[str]) -> Grid:
@@ -46,3 +46,29 @@ def sum_of_costs(paths: Sequence[Sequence[object]]) -> int:
 def soon(seconds: float = 5.0) -> float:
     """A deadline ``seconds`` from now, as the planners take it."""
     return time.perf_counter() + seconds
+
+
+def crossing_problem(rng: np.random.Generator, at_goal: AtGoal, extra: int = 0) -> Problem | None:
+    """Two agents crossing an open room, one west to east, one north to south, down and
+    right, at the same distance from the corner (so that shortest paths meet: rectangle
+    reasoning's case), and ``extra`` random ones; None if a random obstacle cuts them off."""
+    h, w = int(rng.integers(5, 9)), int(rng.integers(5, 9))
+    grid = Grid(rng.random((h, w)) < 0.08)
+    a = int(rng.integers(0, min(h, w) - 1))
+    ends = [
+        (a, 0),
+        (0, a),
+        (int(rng.integers(a, h)), w - 1),
+        (h - 1, int(rng.integers(a, w))),
+    ]
+    free = np.argwhere(grid.components == 0)
+    cells = {tuple(int(v) for v in p) for p in free}
+    if not all(e in cells for e in ends) or len(set(ends)) < 4:
+        return None
+    rest = [p for p in cells if p not in ends]
+    if len(rest) < 2 * extra:
+        return None
+    picked = [rest[i] for i in rng.choice(len(rest), size=2 * extra, replace=False)]
+    starts = [ends[0], ends[1], *picked[:extra]]
+    goals = [ends[2], ends[3], *picked[extra:]]
+    return Problem(grid, np.array(starts), np.array(goals), max_steps=24, at_goal=at_goal)

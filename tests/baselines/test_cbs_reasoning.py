@@ -11,11 +11,10 @@ import pytest
 from baselines.cbs import CBS
 from baselines.corridor import Corridors
 from baselines.env import Env
-from mapfbench.grid import Grid
 from mapfbench.problem import Problem
 from mapfbench.solvers import NoSolution
 from tests.baselines._oracle import execute, optimal_cost, random_problem
-from tests.baselines.instances import problem_of, soon, sum_of_costs
+from tests.baselines.instances import crossing_problem, problem_of, soon, sum_of_costs
 
 
 def _solve(solver: CBS, problem, seconds: float = 3.0) -> int | str | None:
@@ -148,32 +147,6 @@ def test_corridor_reasoning_keeps_plain_cbs_costs_on_crowded_maps(at_goal):
 # -- rectangles ----------------------------------------------------------------------------
 
 
-def _crossing(rng: np.random.Generator, at_goal: str, extra: int = 0) -> Problem | None:
-    """Two agents crossing an open room, one west to east, one north to south, down and
-    right, at the same distance from the corner (so that shortest paths meet: rectangle
-    reasoning's case), and ``extra`` random ones; None if a random obstacle cuts them off."""
-    h, w = int(rng.integers(5, 9)), int(rng.integers(5, 9))
-    grid = Grid(rng.random((h, w)) < 0.08)
-    a = int(rng.integers(0, min(h, w) - 1))
-    ends = [
-        (a, 0),
-        (0, a),
-        (int(rng.integers(a, h)), w - 1),
-        (h - 1, int(rng.integers(a, w))),
-    ]
-    free = np.argwhere(grid.components == 0)
-    cells = {tuple(int(v) for v in p) for p in free}
-    if not all(e in cells for e in ends) or len(set(ends)) < 4:
-        return None
-    rest = [p for p in cells if p not in ends]
-    if len(rest) < 2 * extra:
-        return None
-    picked = [rest[i] for i in rng.choice(len(rest), size=2 * extra, replace=False)]
-    starts = [ends[0], ends[1], *picked[:extra]]
-    goals = [ends[2], ends[3], *picked[extra:]]
-    return Problem(grid, np.array(starts), np.array(goals), max_steps=24, at_goal=at_goal)  # type: ignore[arg-type]
-
-
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_two_agents_crossing_an_open_room_take_one_rectangle_split(at_goal):
     # every pair of shortest paths meets inside the 7 x 7 room: plain CBS splits on cell
@@ -191,7 +164,7 @@ def test_two_agents_crossing_an_open_room_take_one_rectangle_split(at_goal):
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_rectangle_reasoning_keeps_the_brute_force_optimum(at_goal):
     rng = np.random.default_rng(91 if at_goal == "stay" else 92)
-    problems = (_crossing(rng, at_goal) for _ in range(200))
+    problems = (crossing_problem(rng, at_goal) for _ in range(200))
     decided, fired = _agree(
         problems, lambda: CBS(rectangle=True, heuristic="none"), optimal_cost, "rectangles"
     )
@@ -202,6 +175,6 @@ def test_rectangle_reasoning_keeps_the_brute_force_optimum(at_goal):
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_rectangle_reasoning_keeps_plain_cbs_costs_on_crowded_maps(at_goal):
     rng = np.random.default_rng(93 if at_goal == "stay" else 94)
-    problems = (_crossing(rng, at_goal, extra=int(rng.integers(2, 7))) for _ in range(150))
+    problems = (crossing_problem(rng, at_goal, extra=int(rng.integers(2, 7))) for _ in range(150))
     compared, fired = _agree(problems, lambda: CBS(rectangle=True), _plain_cbs, "rectangles")
     assert compared >= 60 and fired >= 10

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -14,7 +16,7 @@ from mapfbench.problem import Problem
 from mapfbench.scenario import build_problem, load_suite
 from mapfbench.solvers import NoSolution
 from tests.baselines._oracle import execute, optimal_cost, random_problem
-from tests.baselines.instances import problem_of, soon, sum_of_costs
+from tests.baselines.instances import crossing_problem, problem_of, soon, sum_of_costs
 
 VARIANTS = [
     {},
@@ -22,6 +24,7 @@ VARIANTS = [
     {"flex": False},
     {"heuristic": "none", "bypass": False, "prioritize": False},
     {"corridor": True},
+    {"rectangle": True},
 ]
 
 
@@ -82,24 +85,92 @@ def test_bound_one_is_optimal_on_tiny_instances(at_goal):
     assert decided >= 25
 
 
+def _bound_one(
+    problems: Iterable[Problem | None],
+    reference: Callable[[Problem], int | str | None],
+    counter: str,
+    **options: bool | str,
+) -> tuple[int, int]:
+    """``ECBS(w=1, **options)`` on each problem: its cost must be ``reference``'s (None:
+    unsolvable, "timeout": skipped). Returns (problems decided, problems where ``counter``
+    fired)."""
+    decided = fired = 0
+    for problem in problems:
+        if problem is None:
+            continue
+        opt = reference(problem)
+        if isinstance(opt, str):
+            continue  # the reference timed out
+        solver = ECBS(w=1.0, **options)  # type: ignore[arg-type]
+        if not _optimal(solver, problem, opt, 3.0):
+            continue
+        decided += 1
+        fired += solver.stats()[counter] > 0
+    return decided, fired
+
+
+def _cbs_cost(problem: Problem) -> int | str | None:
+    """CBS's optimal cost, where the brute-force oracle cannot go."""
+    try:
+        return sum_of_costs(CBS().plan(problem, soon(3.0)))
+    except NoSolution:
+        return None
+    except TimeoutError:
+        return "timeout"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("at_goal", ["stay", "disappear"])
 def test_corridor_reasoning_keeps_bound_one_optimal(at_goal):
     # corridor-dense tiny maps, where the corridor split fires; with w = 1 ECBS is optimal,
     # so a split that lost the optimum would show as a higher cost
     rng = np.random.default_rng(75 if at_goal == "stay" else 76)
-    decided = fired = 0
-    for _ in range(120):
-        h, w, k = int(rng.integers(3, 7)), int(rng.integers(3, 7)), int(rng.integers(2, 4))
-        problem = random_problem(rng, h, w, k, at_goal, density=0.3, max_steps=16)
-        if problem is None:
-            continue
-        solver = ECBS(w=1.0, corridor=True)
-        if not _optimal(solver, problem, optimal_cost(problem), 3.0):
-            continue
-        decided += 1
-        fired += solver.stats()["corridors"] > 0
+    problems = (
+        random_problem(
+            rng, int(rng.integers(3, 7)), int(rng.integers(3, 7)), int(rng.integers(2, 4)),
+            at_goal, density=0.3, max_steps=16,
+        )
+        for _ in range(120)
+    )  # fmt: skip
+    decided, fired = _bound_one(problems, optimal_cost, "corridors", corridor=True)
     assert decided >= 80 and fired >= 3
+
+
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_two_agents_crossing_an_open_room_take_one_rectangle_split(at_goal):
+    # every pair of shortest paths meets inside the 7 x 7 room; at w = 1 plain ECBS splits
+    # on cell after cell, the rectangle split once
+    problem = problem_of(["......."] * 7, [(1, 0), (0, 1)], [(5, 6), (6, 5)], at_goal, max_steps=30)
+    with_rectangles = ECBS(w=1.0, rectangle=True, heuristic="none")
+    plain = ECBS(w=1.0, heuristic="none")
+    assert sum_of_costs(with_rectangles.plan(problem, soon())) == 21
+    assert sum_of_costs(plain.plan(problem, soon())) == 21
+    assert with_rectangles.stats()["rectangles"] == 1
+    assert "rectangles" not in plain.stats()
+    assert with_rectangles.stats()["hl_expanded"] * 10 < plain.stats()["hl_expanded"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_rectangle_reasoning_keeps_bound_one_optimal(at_goal):
+    # open rooms where two agents' shortest paths cross: with w = 1 a split that lost the
+    # optimum would show as a higher cost than the brute-force oracle's
+    rng = np.random.default_rng(93 if at_goal == "stay" else 94)
+    problems = (crossing_problem(rng, at_goal) for _ in range(150))
+    decided, fired = _bound_one(
+        problems, optimal_cost, "rectangles", rectangle=True, heuristic="none"
+    )
+    assert decided >= 60 and fired >= 20
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_rectangle_reasoning_keeps_cbs_costs_on_crowded_rooms(at_goal):
+    # the same rooms with two to six more agents: w = 1 must give CBS's optimal cost
+    rng = np.random.default_rng(95 if at_goal == "stay" else 96)
+    problems = (crossing_problem(rng, at_goal, extra=int(rng.integers(2, 7))) for _ in range(100))
+    decided, fired = _bound_one(problems, _cbs_cost, "rectangles", rectangle=True)
+    assert decided >= 30 and fired >= 8
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
