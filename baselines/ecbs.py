@@ -5,12 +5,12 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-from collections.abc import Callable
 
 from baselines.cbs import PairSolver
 from baselines.conflicts import TARGET, VERTEX, Conflict, pair_key
 from baselines.constraints import Constraints
 from baselines.corridor import Corridors
+from baselines.focal_list import FocalList
 from baselines.mdd import (
     CARDINAL,
     classify,
@@ -110,59 +110,6 @@ class _View:
         self.cons[i] = cons
         self.fmins[i] = fmin
         self.node.delta[i] = (path, cons, fmin)
-
-
-class _Focal:
-    """Nodes whose ``key(node) <= bound``, ordered by (conflicts, key); a lazy structure.
-
-    Nodes above the bound wait in integer buckets by key; raising the bound moves the
-    buckets in; a lowered bound is enforced when a node is popped.
-    """
-
-    def __init__(self, key: Callable[[_Node], int]) -> None:
-        self.key = key
-        self.heap: list[tuple[int, int, int, _Node]] = []
-        self.buckets: dict[int, list[_Node]] = {}
-        self.bound = -1
-        self.tie = itertools.count()
-
-    def add(self, node: _Node) -> None:
-        k = self.key(node)
-        if k <= self.bound:
-            node.in_focal = True
-            heapq.heappush(self.heap, (len(node.conflicts), k, next(self.tie), node))
-        else:
-            node.in_focal = False
-            self.buckets.setdefault(k, []).append(node)
-
-    def set_bound(self, bound: int) -> None:
-        if bound > self.bound:
-            lo = self.bound
-            self.bound = bound
-            if len(self.buckets) < bound - lo:
-                ks = [k for k in self.buckets if lo < k <= bound]
-            else:
-                ks = [k for k in range(lo + 1, bound + 1) if k in self.buckets]
-            for k in ks:
-                for node in self.buckets.pop(k):
-                    if not node.closed:
-                        self.add(node)
-        else:
-            self.bound = bound
-
-    def top(self) -> _Node | None:
-        heap = self.heap
-        while heap:
-            _, k, _, node = heap[0]
-            if node.closed:
-                heapq.heappop(heap)
-            elif k > self.bound:
-                heapq.heappop(heap)
-                node.in_focal = False
-                self.buckets.setdefault(k, []).append(node)
-            else:
-                return node
-        return None
 
 
 class ECBS(TreeSearch):
@@ -300,7 +247,9 @@ class _Search(Tree[_Node]):
         self.tie = itertools.count()
         self.cleanup: list[tuple[int, int, _Node]] = []
         self.open: list[tuple[int, int, int, _Node]] = []
-        self.focal = _Focal((lambda nd: nd.fhat) if planner.explicit else (lambda nd: nd.cost))
+        self.focal = FocalList[_Node](
+            (lambda nd: nd.fhat) if planner.explicit else (lambda nd: nd.cost)
+        )
         n = run.env.n
         node = _Node(
             {i: (root.paths[i], root.cons[i], root.fmins[i]) for i in range(n)},
