@@ -139,15 +139,7 @@ def test_pibt_and_lacam_plan_the_same_on_both_cores(compiled, name):
             continue  # LaCAM plans for stay only
 
         def run() -> tuple[object, dict[str, Any]]:
-            solver = PLANNERS[name]()
-            try:
-                paths: object = solver.plan(problem, time.perf_counter() + 0.2)  # noqa: B023
-            except NoSolution:
-                paths = "no solution"
-            except TimeoutError:
-                paths = "timeout"
-            stats = {k: v for k, v in solver.stats().items() if k not in TIMES}
-            return paths, stats
+            return _outcome(PLANNERS[name](), problem, 0.2)  # noqa: B023
 
         fast, slow = on_both_cores(run)
         star = lacam and "star=false" not in name
@@ -157,6 +149,17 @@ def test_pibt_and_lacam_plan_the_same_on_both_cores(compiled, name):
         assert fast == slow, f"{name}, case {case}"
         solved += isinstance(slow[0], list)
     assert solved > 10
+
+
+def _outcome(solver: Any, problem: Problem, seconds: float) -> tuple[object, dict[str, Any]]:
+    """The plan (or "no solution" / "timeout") and the stats without clock readings."""
+    try:
+        paths: object = solver.plan(problem, time.perf_counter() + seconds)
+    except NoSolution:
+        paths = "no solution"
+    except TimeoutError:
+        paths = "timeout"
+    return paths, {k: v for k, v in solver.stats().items() if k not in TIMES}
 
 
 def _stay_problem(rng: np.random.Generator, side: int, fill: float) -> Problem:
@@ -185,14 +188,7 @@ def test_the_compiled_lacam_search_equals_the_python_loop(compiled, star):
 
         def run() -> tuple[object, dict[str, Any]]:
             solver = LaCAM(seed=case, star=star, swap=case % 3 != 0)  # noqa: B023
-            try:
-                paths: object = solver.plan(problem, time.perf_counter() + 5.0)  # noqa: B023
-            except NoSolution:
-                paths = "no solution"
-            except TimeoutError:
-                paths = "timeout"
-            stats = {k: v for k, v in solver.stats().items() if k not in TIMES}
-            return paths, stats
+            return _outcome(solver, problem, 5.0)  # noqa: B023
 
         fast, slow = on_both_cores(run)
         if "timeout" in (fast[0], slow[0]) or (
