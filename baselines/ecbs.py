@@ -6,13 +6,12 @@ import heapq
 import itertools
 import math
 
-from baselines.cbs import PairSolver
+from baselines.cbs import PairSolver, split_order
 from baselines.conflicts import TARGET, VERTEX, Conflict, pair_key
 from baselines.constraints import Constraints
 from baselines.corridor import Corridors
 from baselines.focal_list import FocalList
 from baselines.mdd import (
-    CARDINAL,
     classify,
     dependent,
     mdd_levels,
@@ -134,7 +133,9 @@ class ECBS(TreeSearch):
       best if its cost is within ``w * LB``, else OPEN's best if within, else CLEANUP's
       best (raising ``LB``).
 
-    Both prioritize cardinal conflicts (MDDs, when a path is its agent's shortest),
+    Both split on conflicts in EECBS's order (:func:`~baselines.cbs.split_order`): the
+    class first (cardinal, from MDDs, when a path is its agent's shortest), then target
+    conflicts, then those in corridors, then the earliest; they
     bypass (adopt a child's path into the parent when it has fewer conflicts and stays
     within the bounds) and split target conflicts by target reasoning, as EECBS does.
     Besides the counters of every tree search, :meth:`stats` reports ``lb``, the lower
@@ -419,8 +420,9 @@ class _Search(Tree[_Node]):
             return min(conflicts)
         paths, cons, fmins = view.paths, view.cons, view.fmins
         self.rect_split = {}
+        corridor_of = self.corridors.of if self.corridors is not None else {}
         best = conflicts[0]
-        best_key: tuple[int, Conflict] | None = None
+        best_key: tuple[int, int, Conflict] | None = None
         for c in conflicts:
             a, b = c[2], c[3]
             # MDDs describe shortest paths: classify only where one path is shortest
@@ -434,11 +436,11 @@ class _Search(Tree[_Node]):
                     p = self._rectangle(view, c, p)
             else:
                 p = 0
-            key = (-p, c)
+            # EECBS's order: class, then target conflicts (their length constraints raise
+            # a bound most), then corridors, then the earliest
+            key = split_order(p, c, corridor_of)
             if best_key is None or key < best_key:
                 best, best_key = c, key
-                if p == CARDINAL and c[0] == conflicts[0][0]:
-                    break  # an earliest cardinal conflict cannot be beaten
         return best
 
     def _rectangle(self, view: _View, conflict: Conflict, plain: int) -> int:
