@@ -20,7 +20,16 @@ from baselines.mdd import (
 )
 from baselines.rectangle import Rectangles
 from baselines.spacetime import plan_path
-from baselines.treesearch import Child, Root, Run, Tree, TreeSearch, kept_conflicts, split
+from baselines.treesearch import (
+    Child,
+    Root,
+    Run,
+    Tree,
+    TreeSearch,
+    kept_conflicts,
+    split,
+    target_passers,
+)
 from mapfbench.parameters import check_choice, check_flag, check_float
 
 __all__ = ["ECBS", "HEURISTICS"]
@@ -480,7 +489,10 @@ class _Search(Tree[_Node]):
                 children = self.corridors.split(view.paths, view.cons, conflict)
                 if children is not None:
                     self.stats["corridors"] += 1
-            for agent, changed in children or split(self.env, view.cons, conflict):
+            if children is None:
+                passers = target_passers(view.paths, conflict) if conflict[1] == TARGET else ()
+                children = split(self.env, view.cons, conflict, passers)
+            for agent, changed in children:
                 other = pair[1] if agent == pair[0] else pair[0]
                 kid = self._child(view, agent, changed, other, streak >= FLEX_STREAK)
                 if kid is not None:
@@ -490,23 +502,23 @@ class _Search(Tree[_Node]):
             if self.planner.bypass and source != "cleanup":
                 adopt = None
                 for kid in kids:
-                    agent = next(iter(kid.delta))
-                    path = kid.delta[agent][0]
+                    new = [i for i, e in kid.delta.items() if e[0] is not view.paths[i]]
                     # adopt only paths within w of their own f_min: cheap detours stay
                     # cheap (letting flexed paths in drains the slack the search needs)
-                    within = len(path) - 1 <= w * view.fmins[agent] + _EPS
+                    within = all(len(kid.delta[i][0]) - 1 <= w * view.fmins[i] + _EPS for i in new)
                     if (
                         kid.cost <= w * LB + _EPS
                         and len(kid.conflicts) < len(node.conflicts)
                         and within
                     ):
-                        adopt = (kid, agent, path)
+                        adopt = (kid, new)
                         break
                 if adopt is not None:
-                    kid, agent, path = adopt
+                    kid, new = adopt
                     self.stats["bypasses"] += 1
-                    # the kid's path satisfies the node's constraints (a subset of its own)
-                    view.set(agent, path, view.cons[agent], view.fmins[agent])
+                    # the kid's paths satisfy the node's constraints (a subset of its own)
+                    for i in new:
+                        view.set(i, kid.delta[i][0], view.cons[i], view.fmins[i])
                     node.conflicts = kid.conflicts
                     node.cost = kid.cost
                     self.cat.sync(view.paths)
@@ -551,13 +563,32 @@ class _Search(Tree[_Node]):
                     path, fmin, found = r2[0], max(fmin, r2[1]), found2
                 else:
                     cat.set(agent, path)
-        # the replanned agent first: bypass reads it as the delta's first entry
         delta: dict[int, Entry] = {agent: (path, new_cons, fmin)}
         for i, c in changed.items():
             if i != agent:
                 delta[i] = (view.paths[i], c, view.fmins[i])
-        kept = kept_conflicts(node.conflicts, agent, found)
         cost = node.cost - (len(old) - 1) + (len(path) - 1)
+        lb = sum(view.fmins) - view.fmins[agent] + fmin
+        passers = [i for i in changed if i != agent and i != other]
+        if passers:  # a target split's other agents in the cell: replan them too
+            paths = list(view.paths)
+            paths[agent] = path
+            for i in passers:
+                r = self.replan(paths, i, changed[i], view.fmins[i])
+                if r is None:
+                    return None
+                paths[i] = r[1]
+                delta[i] = (r[1], changed[i], r[2])
+                cost += len(r[1]) - len(r[0])
+                lb += r[2] - view.fmins[i]
+            found, done = [], set()
+            for i in (agent, *passers):  # each conflict once, by the first of its agents
+                found.extend(c for c in cat.detect(i) if (c[3] if c[2] == i else c[2]) not in done)
+                done.add(i)
+            gone = {agent, *passers}
+            kept = [c for c in node.conflicts if c[2] not in gone and c[3] not in gone]
+            kept = sorted(kept + found)
+        else:
+            kept = kept_conflicts(node.conflicts, agent, found)
         # pathmax: the kid's solutions are some of the node's, so the node's bound holds
-        lb = max(sum(view.fmins) - view.fmins[agent] + fmin, node.lb)
-        return _Node(delta, cost, lb, kept, node)
+        return _Node(delta, cost, max(lb, node.lb), kept, node)

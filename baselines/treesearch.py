@@ -29,6 +29,7 @@ __all__ = [
     "plan_root",
     "run_tree_search",
     "split",
+    "target_passers",
     "without_gc",
 ]
 
@@ -36,7 +37,8 @@ T = TypeVar("T")
 NodeT = TypeVar("NodeT", bound="TreeNode")
 
 Child = tuple[int, dict[int, Constraints]]
-"""One side of a split: the agent to replan, and every agent's new constraints."""
+"""One side of a split: the agent to replan, and every agent's new constraints (the other
+agents in it keep their paths, but for a target split's passers, :func:`split`)."""
 
 
 class TreeNode(Protocol):
@@ -74,25 +76,41 @@ class Root:
         return sum(len(p) - 1 for p in self.paths)
 
 
-def split(env: Env, cons: PerAgent, conflict: Conflict) -> list[Child]:
+def split(env: Env, cons: PerAgent, conflict: Conflict, passers: Sequence[int] = ()) -> list[Child]:
     """The two children of a CBS split on ``conflict``.
 
     A vertex conflict forbids the cell at that time to either agent, a swap either move.
     A target conflict (``a`` rests on its goal, ``b`` enters it at ``t``) uses target
     reasoning (Li et al. 2020): either ``a`` arrives after ``t``, or ``a`` arrives by ``t``
     and ``b`` never enters the cell from ``t`` on; ``a``'s current path already satisfies
-    the second child, so only ``b`` is replanned there.
+    the second child, so only ``b`` is replanned there. In that child ``a`` rests on the
+    cell from ``t`` on, so no agent may enter it: ``passers`` (:func:`target_passers`), the
+    other agents whose paths do, are kept out too and are replanned with ``b``, as EECBS's
+    length constraint does.
     """
     t, kind, a, b, x, y = conflict
     N = env.cells
     if kind == EDGE:
         return [(a, {a: cons[a].with_edge(N, x, y, t)}), (b, {b: cons[b].with_edge(N, y, x, t)})]
     if kind == TARGET:
-        return [
-            (a, {a: cons[a].with_vertex(N, x, t)}),
-            (b, {b: cons[b].with_rest(x, t), a: cons[a].with_max_len(t)}),
-        ]
+        second = {b: cons[b].with_rest(x, t), a: cons[a].with_max_len(t)}
+        for j in passers:
+            second[j] = cons[j].with_rest(x, t)
+        return [(a, {a: cons[a].with_vertex(N, x, t)}), (b, second)]
     return [(a, {a: cons[a].with_vertex(N, x, t)}), (b, {b: cons[b].with_vertex(N, x, t)})]
+
+
+def target_passers(paths: Sequence[tuple[int, ...]], conflict: Conflict) -> list[int]:
+    """The agents other than the two of target conflict ``conflict`` whose paths are in its
+    cell at its time or later.
+
+    Examples
+    --------
+    >>> target_passers([(5, 6), (7, 6, 5), (5, 5, 5, 6), (6, 7, 8)], (1, TARGET, 0, 1, 6, -1))
+    [2]
+    """
+    t, _, a, b, x, _ = conflict
+    return [i for i, p in enumerate(paths) if i != a and i != b and x in p[t:]]
 
 
 def kept_conflicts(conflicts: list[Conflict], agent: int, found: list[Conflict]) -> list[Conflict]:

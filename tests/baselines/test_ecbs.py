@@ -9,8 +9,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from baselines import ecbs as ecbs_module
 from baselines.cbs import CBS
 from baselines.ecbs import ECBS
+from baselines.treesearch import target_passers
 from mapfbench import solvers
 from mapfbench.problem import Problem
 from mapfbench.scenario import build_problem, load_suite
@@ -117,6 +119,29 @@ def _cbs_cost(problem: Problem) -> int | str | None:
         return None
     except TimeoutError:
         return "timeout"
+
+
+@pytest.mark.slow
+def test_target_splits_that_keep_passers_out_stay_optimal(monkeypatch):
+    # crowded small maps where agents rest on goals that others pass later: the split that
+    # keeps every passer out of the cell must lose no plan, so w = 1 keeps CBS's cost
+    fired: list[int] = []
+
+    def passers(paths, conflict):
+        found = target_passers(paths, conflict)
+        fired.append(len(found))
+        return found
+
+    monkeypatch.setattr(ecbs_module, "target_passers", passers)
+    rng = np.random.default_rng(41)
+    decided = with_passers = 0
+    for _ in range(30):
+        problem = random_problem(rng, 6, 6, 10, "stay", density=0.15, max_steps=24)
+        before = sum(n > 0 for n in fired)
+        d, _ = _bound_one([problem], _cbs_cost, "bypasses")
+        decided += d
+        with_passers += d and sum(n > 0 for n in fired) > before
+    assert decided >= 20 and with_passers >= 8
 
 
 @pytest.mark.slow

@@ -159,6 +159,11 @@ def test_split_children_constrain_one_agent_each():
     (a, ca), (b, cb) = split(env, cons, (5, TARGET, 1, 0, 0, -1))
     assert a == 1 and ca[1].vertex == {5 * N + 0}
     assert b == 0 and cb[0].rest == {0: 5} and cb[1].max_len == 5 and set(cb) == {0, 1}
+    # the passers (other agents in the cell from t on) are kept out of it in that child only
+    cons = cons + cons  # four agents
+    (a, ca), (b, cb) = split(env, cons, (5, TARGET, 1, 0, 0, -1), passers=[2, 3])
+    assert set(ca) == {1} and set(cb) == {0, 1, 2, 3}
+    assert cb[2].rest == {0: 5} == cb[3].rest and cons[2].rest != {0: 5}
 
 
 def test_kept_conflicts_drop_the_replanned_agents_and_add_the_new_sorted():
