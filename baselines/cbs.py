@@ -31,7 +31,9 @@ from baselines.treesearch import (
     Tree,
     TreeSearch,
     kept_conflicts,
+    replanned_conflicts,
     split,
+    target_passers,
 )
 from mapfbench.parameters import check_choice, check_flag
 
@@ -443,7 +445,8 @@ class _Search(Tree[_Node]):
             conflict = self._choose(node)
             kids: list[_Node] = []
             for agent, changed in self._split(node, conflict):
-                child = self._child(node, agent, changed)
+                other = conflict[3] if agent == conflict[2] else conflict[2]
+                child = self._child(node, agent, changed, other)
                 if child is not None:
                     kids.append(child)
             if self.planner.bypass:
@@ -490,9 +493,14 @@ class _Search(Tree[_Node]):
             if kids is not None:
                 self.stats["corridors"] += 1
                 return kids
-        return split(self.env, node.cons, conflict)
+        passers = target_passers(node.paths, conflict) if conflict[1] == TARGET else ()
+        return split(self.env, node.cons, conflict, passers)
 
-    def _child(self, node: _Node, agent: int, changed: dict[int, Constraints]) -> _Node | None:
+    def _child(
+        self, node: _Node, agent: int, changed: dict[int, Constraints], other: int
+    ) -> _Node | None:
+        """The child that replans ``agent`` (split from ``other``) under ``changed``, and a
+        target split's passers (the other agents in ``changed``) after it."""
         r = self.replan(node.paths, agent, changed[agent], len(node.paths[agent]) - 1)
         if r is None:
             return None
@@ -502,6 +510,16 @@ class _Search(Tree[_Node]):
         cons = node.cons.copy()
         for i, c in changed.items():
             cons[i] = c
-        kept = kept_conflicts(node.conflicts, agent, self.cat.detect(agent))
         cost = node.cost - (len(old) - 1) + (len(path) - 1)
+        passers = [i for i in changed if i != agent and i != other]
+        if not passers:
+            kept = kept_conflicts(node.conflicts, agent, self.cat.detect(agent))
+            return _Node(paths, cons, cost, kept, node.depth + 1)
+        for i in passers:
+            r = self.replan(paths, i, changed[i], len(paths[i]) - 1)
+            if r is None:
+                return None
+            paths[i] = r[1]
+            cost += len(r[1]) - len(r[0])
+        kept = replanned_conflicts(node.conflicts, [agent, *passers], self.cat)
         return _Node(paths, cons, cost, kept, node.depth + 1)

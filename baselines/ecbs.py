@@ -27,6 +27,7 @@ from baselines.treesearch import (
     Tree,
     TreeSearch,
     kept_conflicts,
+    replanned_conflicts,
     split,
     target_passers,
 )
@@ -581,13 +582,7 @@ class _Search(Tree[_Node]):
                 delta[i] = (r[1], changed[i], r[2])
                 cost += len(r[1]) - len(r[0])
                 lb += r[2] - view.fmins[i]
-            found, done = [], set()
-            for i in (agent, *passers):  # each conflict once, by the first of its agents
-                found.extend(c for c in cat.detect(i) if (c[3] if c[2] == i else c[2]) not in done)
-                done.add(i)
-            gone = {agent, *passers}
-            kept = [c for c in node.conflicts if c[2] not in gone and c[3] not in gone]
-            kept = sorted(kept + found)
+            kept = replanned_conflicts(node.conflicts, [agent, *passers], cat)
         else:
             kept = kept_conflicts(node.conflicts, agent, found)
         # pathmax: the kid's solutions are some of the node's, so the node's bound holds

@@ -27,6 +27,7 @@ __all__ = [
     "TreeSearch",
     "kept_conflicts",
     "plan_root",
+    "replanned_conflicts",
     "run_tree_search",
     "split",
     "target_passers",
@@ -117,6 +118,23 @@ def kept_conflicts(conflicts: list[Conflict], agent: int, found: list[Conflict])
     """A child's conflicts: its parent's that do not involve the replanned ``agent``, plus
     ``found``, the new path's (sorted)."""
     kept = [c for c in conflicts if c[2] != agent and c[3] != agent]
+    kept.extend(found)
+    kept.sort()
+    return kept
+
+
+def replanned_conflicts(
+    conflicts: list[Conflict], agents: Sequence[int], cat: ConflictTable
+) -> list[Conflict]:
+    """:func:`kept_conflicts` for several replanned ``agents`` (a target split's passers),
+    with ``cat`` holding the new paths: each new conflict once, found by the first of its
+    agents."""
+    found: list[Conflict] = []
+    done: set[int] = set()
+    for i in agents:
+        found.extend(c for c in cat.detect(i) if (c[3] if c[2] == i else c[2]) not in done)
+        done.add(i)
+    kept = [c for c in conflicts if c[2] not in done and c[3] not in done]
     kept.extend(found)
     kept.sort()
     return kept

@@ -8,6 +8,7 @@ from collections.abc import Callable, Iterable, Iterator
 import numpy as np
 import pytest
 
+from baselines import cbs as cbs_module
 from baselines.cbs import CBS
 from baselines.corridor import Corridors
 from baselines.env import Env
@@ -178,3 +179,41 @@ def test_rectangle_reasoning_keeps_plain_cbs_costs_on_crowded_maps(at_goal):
     problems = (crossing_problem(rng, at_goal, extra=int(rng.integers(2, 7))) for _ in range(150))
     compared, fired = _agree(problems, lambda: CBS(rectangle=True), _plain_cbs, "rectangles")
     assert compared >= 60 and fired >= 10
+
+
+# -- target splits -------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_target_splits_that_keep_passers_out_keep_the_optimum(monkeypatch):
+    # crowded small maps where agents rest on goals that others pass later: keeping every
+    # passer out of the cell (and replanning it) must give the costs of the split that
+    # keeps out only the conflict's other agent
+    rng = np.random.default_rng(41)
+    problems = [
+        random_problem(rng, 6, 6, 10, "stay", density=0.15, max_steps=24) for _ in range(30)
+    ]
+    fired: list[int] = []
+    passers = cbs_module.target_passers
+
+    def counting(paths, conflict):
+        found = passers(paths, conflict)
+        fired.append(len(found))
+        return found
+
+    monkeypatch.setattr(cbs_module, "target_passers", counting)
+    compared = with_passers = 0
+    for problem in problems:
+        if problem is None:
+            continue
+        before = sum(n > 0 for n in fired)
+        cost = _solve(CBS(), problem)
+        with monkeypatch.context() as m:
+            m.setattr(cbs_module, "target_passers", lambda paths, conflict: [])
+            expected = _solve(CBS(), problem)
+        if "timeout" in (cost, expected):
+            continue
+        assert cost == expected
+        compared += 1
+        with_passers += sum(n > 0 for n in fired) > before
+    assert compared >= 20 and with_passers >= 8
