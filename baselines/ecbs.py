@@ -147,7 +147,9 @@ class ECBS(TreeSearch):
     class first (cardinal, from MDDs, when a path is its agent's shortest), then target
     conflicts, then those in corridors, then the earliest; they
     bypass (adopt a child's path into the parent when it has fewer conflicts and stays
-    within the bounds) and split target conflicts by target reasoning, as EECBS does.
+    within the bounds) and split target conflicts by target reasoning, keeping every
+    agent that passes the resting agent's goal out of it in the second child
+    (:func:`~baselines.treesearch.split`), as EECBS does.
     Besides the counters of every tree search, :meth:`stats` reports ``lb``, the lower
     bound on the optimum.
 

@@ -38,8 +38,8 @@ T = TypeVar("T")
 NodeT = TypeVar("NodeT", bound="TreeNode")
 
 Child = tuple[int, dict[int, Constraints]]
-"""One side of a split: the agent to replan, and every agent's new constraints (the other
-agents in it keep their paths, but for a target split's passers, :func:`split`)."""
+"""One side of a split: the agent to replan, and every agent's new constraints. The other
+agents in it keep their paths, except a target split's passers (:func:`split`)."""
 
 
 class TreeNode(Protocol):
