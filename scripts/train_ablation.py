@@ -2,7 +2,7 @@
 
 Usage::
 
-    python scripts/train_ablation.py fov7 --budget 200000 --runs-dir runs/ablation --hours 3
+    python scripts/train_ablation.py fov7 --runs-dir runs/ablation --hours 3
     python scripts/train_ablation.py --quick   # seconds: fov15 on 20x20 maps, a new run of
                                                # 200 steps, then a warm restart to 300
 
@@ -13,7 +13,8 @@ the table's. The run directory is ``RUNS_DIR/MODEL``. The script
 1. resumes that directory exactly if it holds a ``checkpoint.pt``; else warm-restarts it from
    the committed restart file ``g2rl/checkpoints/ablation/MODEL-restart.pt`` if there is one
    (``g2rl train --warm-from``: the replay starts empty and refills); else starts the run;
-2. trains to ``--budget`` steps, or stops at the last checkpoint before ``--hours`` have passed;
+2. trains to the model's budget (its ``budget`` in models.toml, or ``--budget``), or stops at
+   the last checkpoint before ``--hours`` have passed;
 3. writes ``MODEL-restart.pt`` (``g2rl export --restart``: about 16 MB) and
    ``MODEL-learning-curve.csv`` into ``g2rl/checkpoints/ablation/``, for git (the restart
    file only while the run is short of its budget: a finished model is its ``MODEL.pt``);
@@ -55,6 +56,7 @@ from g2rl.config import G2RLConfig, load_config
 __all__ = [
     "ABLATION",
     "ALIAS",
+    "Model",
     "Outputs",
     "Start",
     "aliases",
@@ -71,6 +73,9 @@ ABLATION = Path(__file__).resolve().parents[1] / "g2rl" / "checkpoints" / "ablat
 ALIAS = "same_as"
 """A models.toml key: this model is the run of another (``nt4``: ``same_as = "fov15"``)."""
 
+BUDGET = "budget"
+"""A models.toml key: the model's environment steps B (its schedules span them)."""
+
 Start = Literal["new", "warm", "resume"]
 
 QUICK_SETTINGS: dict[str, Any] = {
@@ -81,9 +86,12 @@ QUICK_SETTINGS: dict[str, Any] = {
     "checkpoint_every": 100,
     "log_every": 100,
     "eval_every": 0,
+    "eps_decay_steps": 150,
+    "per_beta_steps": 300,
 }
 """What ``--quick`` sets over every model's settings: tiny maps, few environments, a short
-warm-up, so that a new run and a warm restart take seconds."""
+warm-up, so that a new run and a warm restart take seconds; the schedules of the final
+budget, 300, from the start, as a run that two sessions share has."""
 
 
 def read_models(path: Path) -> dict[str, dict[str, Any]]:
@@ -97,7 +105,7 @@ def read_models(path: Path) -> dict[str, dict[str, Any]]:
     Examples
     --------
     >>> read_models(ABLATION / "models.toml")["fov7"]
-    {'fov': 7, 'seed': 0}
+    {'fov': 7, 'seed': 0, 'budget': 100000}
     """
     with open(path, "rb") as fh:
         tables = tomllib.load(fh)
@@ -110,11 +118,25 @@ def read_models(path: Path) -> dict[str, dict[str, Any]]:
                 raise ValueError(f"{path}: [{name}] {ALIAS} must be alone and name a plain model")
         elif "seed" not in table or not {"fov", "n_t"} & set(table):
             raise ValueError(f"{path}: [{name}] needs a seed and fov or n_t")
+        elif not isinstance(table.get(BUDGET), int) or table[BUDGET] < 1:
+            raise ValueError(f"{path}: [{name}] needs a {BUDGET} of at least 1 step")
     return tables
 
 
-def resolve(name: str, models: dict[str, dict[str, Any]]) -> tuple[str, dict[str, Any]]:
-    """The run a model name stands for and its settings (an alias gives the other model's).
+class Model(NamedTuple):
+    """What a model name stands for."""
+
+    run: str
+    """The run (another model's for an alias: ``fov15`` for ``nt4``)."""
+    settings: dict[str, Any]
+    """The settings the run adds to ``train.toml`` (``fov`` or ``n_t``, ``seed``)."""
+    budget: int
+    """B, the run's environment steps."""
+
+
+def resolve(name: str, models: dict[str, dict[str, Any]]) -> Model:
+    """The run a model name stands for, its settings and budget (an alias gives the other
+    model's).
 
     Raises
     ------
@@ -123,13 +145,14 @@ def resolve(name: str, models: dict[str, dict[str, Any]]) -> tuple[str, dict[str
 
     Examples
     --------
-    >>> resolve("nt4", {"fov15": {"fov": 15, "seed": 0}, "nt4": {ALIAS: "fov15"}})
-    ('fov15', {'fov': 15, 'seed': 0})
+    >>> resolve("nt4", {"fov15": {"fov": 15, "seed": 0, BUDGET: 9}, "nt4": {ALIAS: "fov15"}})
+    Model(run='fov15', settings={'fov': 15, 'seed': 0}, budget=9)
     """
     if name not in models:
         raise ValueError(f"no model {name!r}; the models are {', '.join(models)}")
     run = models[name].get(ALIAS, name)
-    return run, dict(models[run])
+    settings = {k: v for k, v in models[run].items() if k != BUDGET}
+    return Model(run, settings, models[run][BUDGET])
 
 
 def aliases(run: str, models: dict[str, dict[str, Any]]) -> list[str]:
@@ -161,14 +184,20 @@ def model_config(
 
     Examples
     --------
+    The schedules span the budget unless ``settings`` set them: epsilon falls to its end over
+    the first half of it (CleanRL's exploration fraction 0.5), beta rises to 1 over all of it.
+
     >>> config = model_config({"fov": 7, "seed": 0}, budget=200_000, threads=None)
     >>> config.fov, config.gamma, config.world_vertex, config.total_steps
     (7, 0.8, 'random-winner', 200000)
+    >>> config.eps_decay_steps, config.per_beta_steps
+    (100000, 200000)
     """
     if budget < 1:
         raise ValueError(f"budget must be at least 1 step, got {budget}")
+    schedules = {"eps_decay_steps": max(1, budget // 2), "per_beta_steps": budget}
     extra = {"total_steps": budget} | ({} if threads is None else {"threads": threads})
-    return load_config(ablation / "train.toml", **(settings | extra))
+    return load_config(ablation / "train.toml", **(schedules | settings | extra))
 
 
 def choose_start(run_dir: Path, restart: Path) -> Start:
@@ -211,7 +240,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "model", nargs="?", help="a table of models.toml: fov7 ... fov15, nt1 ... nt4"
     )
-    parser.add_argument("--budget", type=int, help="environment steps of the run (required)")
+    parser.add_argument(
+        "--budget", type=int, help="environment steps of the run (default: the model's budget)"
+    )
     parser.add_argument("--runs-dir", type=Path, help="holds the run dir MODEL (required)")
     parser.add_argument("--hours", type=float, default=None, help="stop before H hours")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default 2)")
@@ -251,15 +282,15 @@ def main(argv: list[str] | None = None, extra: dict[str, Any] | None = None) -> 
     args = parser.parse_args(argv)
     if args.quick:
         return _quick()
-    if args.model is None or args.budget is None or args.runs_dir is None:
-        parser.error("MODEL, --budget and --runs-dir are required (or --quick)")
+    if args.model is None or args.runs_dir is None:
+        parser.error("MODEL and --runs-dir are required (or --quick)")
     from g2rl.train import CURVE_CSV, train
 
     try:
         models = read_models(args.ablation_dir / "models.toml")
-        run, settings = resolve(args.model, models)
-        settings |= extra or {}
-        config = model_config(settings, args.budget, args.threads, args.ablation_dir)
+        run, settings, budget = resolve(args.model, models)
+        budget = budget if args.budget is None else args.budget
+        config = model_config(settings | (extra or {}), budget, args.threads, args.ablation_dir)
         out, run_dir = outputs(run, args.ablation_dir), args.runs_dir / run
         start = choose_start(run_dir, out.restart)
         step = _step(start, run_dir, out.restart)
@@ -274,13 +305,13 @@ def main(argv: list[str] | None = None, extra: dict[str, Any] | None = None) -> 
         print(f"{args.model}: {exc}", file=sys.stderr)
         return 2
     alias = f" ({args.model} is the {run} run)" if run != args.model else ""
-    print(f"{run}: {start} at step {step:,} of {args.budget:,}{alias}, {run_dir}")
-    if step >= args.budget and start == "warm":  # nothing to train: the file is the run
+    print(f"{run}: {start} at step {step:,} of {budget:,}{alias}, {run_dir}")
+    if step >= budget and start == "warm":  # nothing to train: the file is the run
         _export_final(run, models, out, out.restart, args.ablation_dir)
         return 0
-    if step < args.budget:
+    if step < budget:
         hours = "" if args.hours is None else f", stopping before {args.hours:g} h"
-        print(f"{run}: training to step {args.budget:,}{hours}", flush=True)
+        print(f"{run}: training to step {budget:,}{hours}", flush=True)
         try:
             train(
                 config,
@@ -295,12 +326,12 @@ def main(argv: list[str] | None = None, extra: dict[str, Any] | None = None) -> 
             return 2
     state = read_resume(run_dir)
     step = int(state["counters"]["step"])
-    print(f"{run}: stopped at step {step:,} of {args.budget:,}")
+    print(f"{run}: stopped at step {step:,} of {budget:,}")
     save_restart(out.restart, state, source=str(run_dir / CHECKPOINT))
     print(f"{run}: wrote {out.restart} ({out.restart.stat().st_size / 1e6:.1f} MB)")
     shutil.copyfile(run_dir / CURVE_CSV, out.curve)
     print(f"{run}: wrote {out.curve}")
-    if step >= args.budget:
+    if step >= budget:
         _export_final(run, models, out, run_dir / POLICY, args.ablation_dir)
     return 0
 

@@ -19,14 +19,22 @@ def test_the_models_are_the_two_ablations_and_nt4_is_the_fov15_run() -> None:
     assert list(MODELS) == [
         *("fov7", "fov9", "fov11", "fov13", "fov15"),
         *("nt1", "nt2", "nt3", "nt4"),
+        *("fov7-b220k", "fov15-b220k", "nt1-b220k"),
     ]
     assert ablation.resolve("nt4", MODELS) == ablation.resolve("fov15", MODELS)
-    runs = {ablation.resolve(name, MODELS)[0] for name in MODELS}
-    assert len(runs) == 8  # eight runs for nine models
+    runs = {ablation.resolve(name, MODELS).run for name in MODELS}
+    assert len(runs) == 11  # eight runs for the nine models of B = 100,000, three of 220,000
+    budgets = {name: ablation.resolve(name, MODELS).budget for name in MODELS}
+    assert {n: b for n, b in budgets.items() if b != 100_000} == {
+        "fov7-b220k": 220_000,
+        "fov15-b220k": 220_000,
+        "nt1-b220k": 220_000,
+    }
     configs = {
-        name: ablation.model_config(ablation.resolve(name, MODELS)[1], 1000, None)
+        name: ablation.model_config(ablation.resolve(name, MODELS).settings, 1000, None)
         for name in MODELS
     }
+    assert (configs["fov7-b220k"].fov, configs["nt1-b220k"].n_t) == (7, 1)
     assert [configs[f"fov{f}"].fov for f in (7, 9, 11, 13, 15)] == [7, 9, 11, 13, 15]
     assert {configs[f"fov{f}"].n_t for f in (7, 9, 11, 13, 15)} == {4}
     assert [configs[f"nt{n}"].n_t for n in (1, 2, 3, 4)] == [1, 2, 3, 4]
@@ -43,6 +51,7 @@ def test_every_model_has_the_base_runs_learner_and_the_suites_world() -> None:
     assert (config.world_shelf_block, config.world_shelf_aisle) == ((4, 14), (3, 3))
     assert not config.keep_policies
     assert (config.total_steps, config.threads, config.fov) == (5000, 1, 9)
+    assert (config.eps_decay_steps, config.per_beta_steps) == (2500, 5000)  # they span B
     untouched = G2RLConfig().to_dict()
     changed = {k for k, v in config.to_dict().items() if v != untouched[k]}
     from_base = {k for k, v in base.items() if v != untouched[k]}  # n_step 1 is the default
@@ -61,10 +70,12 @@ def test_every_model_has_the_base_runs_learner_and_the_suites_world() -> None:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[a]\nfov = 7\n", "needs a seed"),
-        ("[a]\nseed = 0\n", "needs a seed and fov or n_t"),
-        ('[a]\nfov = 7\nseed = 0\n[b]\nsame_as = "c"\n', "same_as"),
-        ('[a]\nfov = 7\nseed = 0\n[b]\nsame_as = "a"\nseed = 1\n', "must be alone"),
+        ("[a]\nfov = 7\nbudget = 9\n", "needs a seed"),
+        ("[a]\nseed = 0\nbudget = 9\n", "needs a seed and fov or n_t"),
+        ("[a]\nfov = 7\nseed = 0\n", "needs a budget"),
+        ("[a]\nfov = 7\nseed = 0\nbudget = 0\n", "needs a budget"),
+        ('[a]\nfov = 7\nseed = 0\nbudget = 9\n[b]\nsame_as = "c"\n', "same_as"),
+        ('[a]\nfov = 7\nseed = 0\nbudget = 9\n[b]\nsame_as = "a"\nseed = 1\n', "must be alone"),
         ('[a]\nsame_as = "b"\n[b]\nsame_as = "a"\n', "plain model"),
     ],
 )
