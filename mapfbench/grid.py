@@ -121,7 +121,8 @@ class Grid:
     @cached_property
     def neighbor_lists(self) -> list[list[int]]:
         """Free neighbours of each cell as plain lists, in action order (fast in Python loops)."""
-        return [[int(n) for n in row if n >= 0] for row in self.neighbor_table]
+        # tolist() first: iterating numpy rows element by element costs ~10x more
+        return [[n for n in row if n >= 0] for row in self.neighbor_table.tolist()]
 
     @cached_property
     def adjacency(self) -> scipy.sparse.csr_matrix:
