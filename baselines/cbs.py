@@ -160,7 +160,10 @@ class PairSolver:
                     conflicts,
                     key=lambda c: split_order(classify(env, paths, cons, c), c, corridor_of),
                 )
-                kids = self.corridors.split(paths, cons, best) if self.corridors else None
+                kids = None
+                if self.corridors is not None:
+                    kids = self.corridors.split(paths, cons, best)
+                    kids = kids or self.corridors.pseudo_split(paths, cons, best)
                 for agent, changed in kids or split(env, cons, best):
                     other = b if agent == a else a
                     new_cons = changed[agent]
@@ -256,7 +259,10 @@ class CBS(TreeSearch):
         Corridor reasoning (:mod:`baselines.corridor`): two agents meeting head-on in a
         corridor split once on when each may reach the other's entry (an end, its start
         or the other's goal), instead of once per time step; also in the WDG's two-agent
-        searches. Counted in ``corridors``.
+        searches. Counted in ``corridors``. With it, pseudo-corridors (CBSH2-RTC's): two
+        agents that must pass one edge in opposite directions at once, each move the only
+        one of its MDD level, split the same way on that edge, and such conflicts are
+        taken with the corridor ones. Counted in ``pseudo_corridors``.
     rectangle : bool, default False
         Rectangle reasoning (:mod:`baselines.rectangle`): a non-cardinal vertex conflict
         between two agents crossing an open box on shortest paths splits on two barriers
@@ -281,7 +287,7 @@ class CBS(TreeSearch):
     """
 
     label = "CBS"
-    extra_stats = ("corridors", "rectangles")
+    extra_stats = ("corridors", "pseudo_corridors", "rectangles")
 
     def __init__(
         self,
@@ -435,8 +441,20 @@ class _Search(Tree[_Node]):
         if node.prio is None:
             return min(node.conflicts)
         prio = node.prio
-        corridor_of = self.corridors.of if self.corridors is not None else {}
-        return min(node.conflicts, key=lambda c: split_order(prio[c], c, corridor_of))
+        corridors = self.corridors
+        if corridors is None:
+            return min(node.conflicts, key=lambda c: split_order(prio[c], c, {}))
+        best, best_key = node.conflicts[0], None
+        for c in node.conflicts:
+            key = split_order(prio[c], c, corridors.of)
+            if best_key is not None and (key[0], min(key[1], 1), c) >= best_key:
+                continue  # not better even as a pseudo-corridor
+            # pseudo-corridors sort with the corridors (CBSH2-RTC's order)
+            if key[1] == 2 and corridors.pseudo_edge(node.paths, node.cons, c) is not None:
+                key = (key[0], 1, c)
+            if best_key is None or key < best_key:
+                best, best_key = c, key
+        return best
 
     def expand(self, node: _Node) -> list[_Node] | None:
         """The children; None when a bypass made ``node`` conflict-free, none when a
@@ -492,6 +510,10 @@ class _Search(Tree[_Node]):
             kids = self.corridors.split(node.paths, node.cons, conflict)
             if kids is not None:
                 self.stats["corridors"] += 1
+                return kids
+            kids = self.corridors.pseudo_split(node.paths, node.cons, conflict)
+            if kids is not None:
+                self.stats["pseudo_corridors"] += 1
                 return kids
         passers = target_passers(node.paths, conflict) if conflict[1] == TARGET else ()
         return split(self.env, node.cons, conflict, passers)

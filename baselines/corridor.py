@@ -39,15 +39,27 @@ goal (an agent that rests on its goal inside a corridor never reaches the far en
 warehouse's one-cell aisles most conflicts are of this kind). The two entries are ``P`` and
 ``Q``; the split is taken only when both agents' current paths break their child's
 constraints (else a child would repeat its parent).
+
+*Pseudo-corridors* (the same idea where no corridor cell is: CBSH2-RTC's "pseudo-corridor",
+Li et al. 2021) are segments of ``k = 1``, two neighbouring cells ``P`` and ``Q`` that two agents
+must pass in opposite directions at once: ``a1`` from ``P`` to ``Q`` while ``a2`` goes from ``Q``
+to ``P``, in a swap, or through one cell in a vertex conflict (``a1`` at ``X, P, Q`` at times
+``t - 1, t, t + 1`` and ``a2`` at ``Q, P, X``), each of those cells the only one of its
+level in its agent's MDD (every shortest path makes the move). The argument above holds with
+``t1'`` the distance to ``Q`` on the map without the *edge* ``P``-``Q`` (a first arrival at
+``Q`` other than from ``P`` never used that edge, in either direction), and ``t2'`` the same
+for ``P``: if ``a1`` is first at ``Q`` at ``τ1 < t1'``, it came from ``P``, and likewise
+``a2``; if ``τ1 < τ2 <= t1 + 1 <= τ1 + 1`` then ``a2`` is at ``Q`` at ``τ1``, with ``a1``; if
+``τ1 = τ2`` they swap. It is taken only where neither cell is either agent's goal.
 """
 
 from __future__ import annotations
 
 from collections import deque
 
-from baselines.conflicts import EDGE, TARGET, Conflict
+from baselines.conflicts import EDGE, TARGET, VERTEX, Conflict
 from baselines.env import Env
-from baselines.mdd import PerAgent
+from baselines.mdd import PerAgent, mdd_levels
 from baselines.treesearch import Child
 
 __all__ = ["Corridor", "Corridors"]
@@ -115,7 +127,9 @@ class Corridors:
         self.env = env
         self.of: dict[int, Corridor] = {}
         """Each corridor cell's corridor."""
-        self._dist: dict[tuple[int, int], list[int]] = {}
+        self._dist: dict[tuple[int, int, int], list[int]] = {}
+        self.pseudo = 0
+        """Pseudo-corridor splits returned so far."""
         moves = env.moves
         degree = [len(m) - 1 for m in moves]  # moves end with the wait
         for c in range(env.cells):
@@ -148,10 +162,11 @@ class Corridors:
         cells = (*reversed(sides[0]), c, *sides[1])
         return cells, ends[0], ends[1]
 
-    def distance(self, target: int, without: int) -> list[int]:
+    def distance(self, target: int, without: int, edge: int = -1) -> list[int]:
         """Distances to ``target`` on the map without cell ``without`` (-1: none; ``without``
-        = -1 removes nothing). Cached."""
-        key = (target, without)
+        = -1 removes nothing) and, for ``edge`` >= 0, without the edge ``target``-``edge``.
+        Cached."""
+        key = (target, without, edge)
         hit = self._dist.get(key)
         if hit is not None:
             return hit
@@ -163,11 +178,69 @@ class Corridors:
             u = queue.popleft()
             du = dist[u] + 1
             for v in moves[u]:
-                if dist[v] < 0 and v != without:
+                if dist[v] < 0 and v != without and not (u == target and v == edge):
                     dist[v] = du
                     queue.append(v)
         self._dist[key] = dist
         return dist
+
+    def pseudo_edge(
+        self, paths: PerAgent, cons: PerAgent, conflict: Conflict
+    ) -> tuple[int, int] | None:
+        """``(P, Q)`` where ``conflict`` is a pseudo-corridor's (see the module): its first
+        agent goes from ``P`` to ``Q``, the second back, each move the only one of its
+        level in its agent's MDD; else None. ``paths`` must be shortest paths for ``cons``
+        (CBS), whose costs the MDDs are of."""
+        t, kind, a, b, x, y = conflict
+        if t < 1 or kind == TARGET:
+            return None
+        pa, pb = paths[a], paths[b]
+        if kind == VERTEX:
+            if len(pa) < t + 2 or len(pb) < t + 2:
+                return None
+            if pa[t - 1] != pb[t + 1] or pb[t - 1] != pa[t + 1] or pa[t - 1] == pa[t + 1]:
+                return None
+            P, Q = x, pa[t + 1]  # a: P at t, Q at t + 1; b: Q at t - 1, P at t
+            times: tuple[int, ...] = (t - 1, t, t + 1)
+        else:
+            P, Q = x, y  # a: P at t - 1, Q at t; b the other way
+            times = (t - 1, t)
+        env = self.env
+        goals = env.goals
+        if {P, Q} & {goals[a], goals[b]}:
+            return None
+        for agent, path in ((a, pa), (b, pb)):
+            levels = mdd_levels(env, agent, cons[agent], len(path) - 1)
+            if levels is None or any(len(levels[s]) != 1 for s in times):
+                return None
+        return P, Q
+
+    def pseudo_split(
+        self, paths: PerAgent, cons: PerAgent, conflict: Conflict
+    ) -> list[Child] | None:
+        """The pseudo-corridor split of ``conflict`` (see the module), or None where it does
+        not apply (:meth:`pseudo_edge`) or would leave a current path as it is."""
+        edge = self.pseudo_edge(paths, cons, conflict)
+        if edge is None:
+            return None
+        P, Q = edge
+        a, b = conflict[2], conflict[3]
+        env = self.env
+        s1, s2 = env.starts[a], env.starts[b]
+        t1 = self.distance(Q, -1)[s1]
+        t2 = self.distance(P, -1)[s2]
+        t1b = self.distance(Q, -1, edge=P)[s1]
+        t2b = self.distance(P, -1, edge=Q)[s2]
+        b1 = min((t1b if t1b >= 0 else _FAR) - 1, t2 + 1)
+        b2 = min((t2b if t2b >= 0 else _FAR) - 1, t1 + 1)
+        if Q not in paths[a][: b1 + 1] or P not in paths[b][: b2 + 1]:
+            return None
+        self.pseudo += 1
+        N = env.cells
+        return [
+            (a, {a: cons[a].with_range(N, Q, b1)}),
+            (b, {b: cons[b].with_range(N, P, b2)}),
+        ]
 
     def split(self, paths: PerAgent, cons: PerAgent, conflict: Conflict) -> list[Child] | None:
         """The corridor split of ``conflict`` (see the module), or None where it does not

@@ -65,10 +65,40 @@ def crossing_problem(rng: np.random.Generator, at_goal: AtGoal, extra: int = 0) 
     cells = {tuple(int(v) for v in p) for p in free}
     if not all(e in cells for e in ends) or len(set(ends)) < 4:
         return None
-    rest = [p for p in cells if p not in ends]
+    return _with_extra(rng, grid, cells, ends[:2], ends[2:], extra, at_goal)
+
+
+def _with_extra(
+    rng: np.random.Generator,
+    grid: Grid,
+    cells: set[tuple[int, ...]],
+    starts: list[tuple[int, int]],
+    goals: list[tuple[int, int]],
+    extra: int,
+    at_goal: AtGoal,
+) -> Problem | None:
+    """The problem of ``starts`` -> ``goals`` and ``extra`` agents between random other cells
+    of ``cells``; None if too few are left."""
+    rest = [p for p in cells if p not in starts and p not in goals]
     if len(rest) < 2 * extra:
         return None
     picked = [rest[i] for i in rng.choice(len(rest), size=2 * extra, replace=False)]
-    starts = [ends[0], ends[1], *picked[:extra]]
-    goals = [ends[2], ends[3], *picked[extra:]]
-    return Problem(grid, np.array(starts), np.array(goals), max_steps=24, at_goal=at_goal)
+    return Problem(
+        grid,
+        np.array([*starts, *picked[:extra]]),
+        np.array([*goals, *picked[extra:]]),
+        max_steps=24,
+        at_goal=at_goal,
+    )
+
+
+def head_on_problem(rng: np.random.Generator, at_goal: AtGoal, extra: int = 0) -> Problem | None:
+    """Two agents that swap the ends of row 0 of a strip of 2 or 3 rows, whose shortest paths
+    keep to that row (pseudo-corridor reasoning's case), and ``extra`` random ones; None if a
+    random obstacle cuts them off."""
+    h, w = int(rng.integers(2, 4)), int(rng.integers(4, 8))
+    blocked = rng.random((h, w)) < 0.1
+    blocked[0, :] = False
+    grid = Grid(blocked)
+    cells = {tuple(int(v) for v in p) for p in np.argwhere(grid.components == 0)}
+    return _with_extra(rng, grid, cells, [(0, 0), (0, w - 1)], [(0, w - 1), (0, 0)], extra, at_goal)

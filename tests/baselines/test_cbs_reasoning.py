@@ -15,7 +15,13 @@ from baselines.env import Env
 from mapfbench.problem import Problem
 from mapfbench.solvers import NoSolution
 from tests.baselines._oracle import execute, optimal_cost, random_problem
-from tests.baselines.instances import crossing_problem, problem_of, soon, sum_of_costs
+from tests.baselines.instances import (
+    crossing_problem,
+    head_on_problem,
+    problem_of,
+    soon,
+    sum_of_costs,
+)
 
 
 def _solve(solver: CBS, problem, seconds: float = 3.0) -> int | str | None:
@@ -143,6 +149,36 @@ def test_corridor_reasoning_keeps_plain_cbs_costs_on_crowded_maps(at_goal):
     )
     compared, fired = _agree(problems, CBS, _plain_cbs, "corridors")
     assert compared >= 50 and fired >= 5
+
+
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_a_head_on_meeting_on_a_two_row_strip_takes_one_pseudo_corridor_split(at_goal):
+    # no cell of the strip has two neighbours, but every shortest path keeps to row 0: the
+    # agents must pass one edge in opposite directions, and one split decides who yields
+    problem = problem_of(["......", "......"], [(0, 0), (0, 5)], [(0, 5), (0, 0)], at_goal)
+    with_pseudo, plain = CBS(), CBS(corridor=False)
+    assert _solve(with_pseudo, problem) == _solve(plain, problem) == optimal_cost(problem) == 12
+    assert with_pseudo.stats()["pseudo_corridors"] == 1
+    assert with_pseudo.stats()["corridors"] == plain.stats()["pseudo_corridors"] == 0
+    assert with_pseudo.stats()["hl_expanded"] < plain.stats()["hl_expanded"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_pseudo_corridor_reasoning_keeps_the_brute_force_optimum(at_goal):
+    rng = np.random.default_rng(5 if at_goal == "stay" else 6)
+    problems = (head_on_problem(rng, at_goal, extra=int(rng.integers(0, 2))) for _ in range(150))
+    decided, fired = _agree(problems, CBS, optimal_cost, "pseudo_corridors")
+    assert decided >= 120 and fired >= 30
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("at_goal", ["stay", "disappear"])
+def test_pseudo_corridor_reasoning_keeps_plain_cbs_costs_on_crowded_maps(at_goal):
+    rng = np.random.default_rng(7 if at_goal == "stay" else 8)
+    problems = (head_on_problem(rng, at_goal, extra=int(rng.integers(2, 5))) for _ in range(100))
+    compared, fired = _agree(problems, CBS, _plain_cbs, "pseudo_corridors")
+    assert compared >= 50 and fired >= 20
 
 
 # -- rectangles ----------------------------------------------------------------------------
