@@ -28,8 +28,11 @@ both
 - ``a2`` at ``P`` at some time ``<= B2 = min(t2' - 1, t1 + k)``,
 
 and forbidding the first in one child and the second in the other is a sound split: every
-plan survives in a child, so CBS stays optimal. Each child is a set of vertex constraints
-(the cell at every time ``0 .. B``), which the low level and the MDDs already know.
+plan survives in a child, so CBS stays optimal. ``t1`` and ``t2`` are the earliest times
+under the agents' vertex constraints in the node (:mod:`baselines.arrival`; the plans below
+the node keep them), ``t1'`` and ``t2'`` the map's distances. Each child is a set of vertex
+constraints (the cell at every time ``0 .. B``), which the low level and the MDDs already
+know.
 
 The argument holds for any segment; the split picks the one the two paths cross. Each agent's
 *entry* is where its path was before its current run of corridor cells up to the conflict,
@@ -46,9 +49,10 @@ must pass in opposite directions at once: ``a1`` from ``P`` to ``Q`` while ``a2`
 to ``P``, in a swap, or through one cell in a vertex conflict (``a1`` at ``X, P, Q`` at times
 ``t - 1, t, t + 1`` and ``a2`` at ``Q, P, X``), each of those cells the only one of its
 level in its agent's MDD (every shortest path makes the move). The argument above holds with
-``t1'`` the distance to ``Q`` on the map without the *edge* ``P``-``Q`` (a first arrival at
-``Q`` other than from ``P`` never used that edge, in either direction), and ``t2'`` the same
-for ``P``: if ``a1`` is first at ``Q`` at ``τ1 < t1'``, it came from ``P``, and likewise
+``t1'`` the earliest arrival at ``Q`` under ``a1``'s vertex constraints without the *edge*
+``P``-``Q`` (a first arrival at ``Q`` other than from ``P`` never used that edge, in either
+direction; no detour is dropped, so the constraints may count), and ``t2'`` the same for
+``P``: if ``a1`` is first at ``Q`` at ``τ1 < t1'``, it came from ``P``, and likewise
 ``a2``; if ``τ1 < τ2 <= t1 + 1 <= τ1 + 1`` then ``a2`` is at ``Q`` at ``τ1``, with ``a1``; if
 ``τ1 = τ2`` they swap. It is taken only where neither cell is either agent's goal.
 """
@@ -57,6 +61,7 @@ from __future__ import annotations
 
 from collections import deque
 
+from baselines.arrival import Arrivals
 from baselines.conflicts import EDGE, TARGET, VERTEX, Conflict
 from baselines.env import Env
 from baselines.mdd import PerAgent, mdd_levels
@@ -128,8 +133,7 @@ class Corridors:
         self.of: dict[int, Corridor] = {}
         """Each corridor cell's corridor."""
         self._dist: dict[tuple[int, int, int], list[int]] = {}
-        self.pseudo = 0
-        """Pseudo-corridor splits returned so far."""
+        self.arrivals = Arrivals(env)
         moves = env.moves
         degree = [len(m) - 1 for m in moves]  # moves end with the wait
         for c in range(env.cells):
@@ -227,15 +231,15 @@ class Corridors:
         a, b = conflict[2], conflict[3]
         env = self.env
         s1, s2 = env.starts[a], env.starts[b]
-        t1 = self.distance(Q, -1)[s1]
-        t2 = self.distance(P, -1)[s2]
-        t1b = self.distance(Q, -1, edge=P)[s1]
-        t2b = self.distance(P, -1, edge=Q)[s2]
-        b1 = min((t1b if t1b >= 0 else _FAR) - 1, t2 + 1)
-        b2 = min((t2b if t2b >= 0 else _FAR) - 1, t1 + 1)
+        earliest = self.arrivals.earliest
+        t1 = earliest(s1, Q, cons[a], self.distance(Q, -1))
+        t2 = earliest(s2, P, cons[b], self.distance(P, -1))
+        t1b = earliest(s1, Q, cons[a], self.distance(Q, -1, edge=P), edge=P)
+        t2b = earliest(s2, P, cons[b], self.distance(P, -1, edge=Q), edge=Q)
+        b1 = min(t1b - 1, t2 + 1)
+        b2 = min(t2b - 1, t1 + 1)
         if Q not in paths[a][: b1 + 1] or P not in paths[b][: b2 + 1]:
             return None
-        self.pseudo += 1
         N = env.cells
         return [
             (a, {a: cons[a].with_range(N, Q, b1)}),
@@ -276,8 +280,10 @@ class Corridors:
             return None
         P, Q = line[p], line[q]
         k = q - p
-        t1 = self.distance(Q, -1)[s1]
-        t2 = self.distance(P, -1)[s2]
+        # the times at the far ends under the agents' constraints; the detour bounds below
+        # are the map's (their argument drops a detour, which may meet a constraint)
+        t1 = self.arrivals.earliest(s1, Q, cons[a1], self.distance(Q, -1))
+        t2 = self.arrivals.earliest(s2, P, cons[a2], self.distance(P, -1))
         t1b = self.distance(Q, line[q - 1])[s1]
         t2b = self.distance(P, line[p + 1])[s2]
         b1 = min((t1b if t1b >= 0 else _FAR) - 1, t2 + k)
