@@ -61,16 +61,13 @@ from __future__ import annotations
 
 from collections import deque
 
-from baselines.arrival import Arrivals
+from baselines.arrival import FAR, Arrivals
 from baselines.conflicts import EDGE, TARGET, VERTEX, Conflict
 from baselines.env import Env
 from baselines.mdd import PerAgent, mdd_levels
 from baselines.treesearch import Child
 
 __all__ = ["Corridor", "Corridors"]
-
-_FAR = 1 << 30
-"""A distance no path reaches (an endpoint unreachable without the corridor)."""
 
 
 class Corridor:
@@ -238,13 +235,7 @@ class Corridors:
         t2b = earliest(s2, P, cons[b], self.distance(P, -1, edge=Q), edge=Q)
         b1 = min(t1b - 1, t2 + 1)
         b2 = min(t2b - 1, t1 + 1)
-        if Q not in paths[a][: b1 + 1] or P not in paths[b][: b2 + 1]:
-            return None
-        N = env.cells
-        return [
-            (a, {a: cons[a].with_range(N, Q, b1)}),
-            (b, {b: cons[b].with_range(N, P, b2)}),
-        ]
+        return _range_split(env.cells, paths, cons, (a, Q, b1), (b, P, b2))
 
     def split(self, paths: PerAgent, cons: PerAgent, conflict: Conflict) -> list[Child] | None:
         """The corridor split of ``conflict`` (see the module), or None where it does not
@@ -286,15 +277,22 @@ class Corridors:
         t2 = self.arrivals.earliest(s2, P, cons[a2], self.distance(P, -1))
         t1b = self.distance(Q, line[q - 1])[s1]
         t2b = self.distance(P, line[p + 1])[s2]
-        b1 = min((t1b if t1b >= 0 else _FAR) - 1, t2 + k)
-        b2 = min((t2b if t2b >= 0 else _FAR) - 1, t1 + k)
-        if Q not in paths[a1][: b1 + 1] or P not in paths[a2][: b2 + 1]:
-            return None
-        N = env.cells
-        return [
-            (a1, {a1: cons[a1].with_range(N, Q, b1)}),
-            (a2, {a2: cons[a2].with_range(N, P, b2)}),
-        ]
+        b1 = min((t1b if t1b >= 0 else FAR) - 1, t2 + k)
+        b2 = min((t2b if t2b >= 0 else FAR) - 1, t1 + k)
+        return _range_split(env.cells, paths, cons, (a1, Q, b1), (a2, P, b2))
+
+
+def _range_split(
+    cells: int, paths: PerAgent, cons: PerAgent, *bars: tuple[int, int, int]
+) -> list[Child] | None:
+    """One child per ``(agent, cell, bound)`` of ``bars``, barring the agent from the cell at
+    times ``0 .. bound``; None unless every agent's current path breaks its bar (else a child
+    would repeat its parent)."""
+    if any(cell not in paths[agent][: bound + 1] for agent, cell, bound in bars):
+        return None
+    return [
+        (agent, {agent: cons[agent].with_range(cells, cell, bound)}) for agent, cell, bound in bars
+    ]
 
 
 def _entry(path: tuple[int, ...], t: int, corridor: Corridor, other_goal: int) -> int:
